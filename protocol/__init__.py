@@ -1,0 +1,1 @@
+"""The contract between companion and simhost: geometry and frames, messages, keys, transports."""
