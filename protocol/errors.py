@@ -12,11 +12,11 @@ class ProtocolError(ValueError):
     """
 
     def __init__(self, field: str, reason: str, value: object = None) -> None:
-        self.field = field
+        self.field = field if len(field) <= 120 else field[:117] + "..."
         self.reason = reason
         self.value = value
         shown = "" if value is None else f" (got {_short(value)})"
-        super().__init__(f"field {field!r}: {reason}{shown}")
+        super().__init__(f"field {self.field!r}: {reason}{shown}")
 
 
 def _short(value: object, limit: int = 80) -> str:
