@@ -216,11 +216,24 @@ def simhost_rules(run: str) -> list[dict[str, Any]]:
     ]
 
 
-def access_control(run: str, uav_ids: Iterable[int]) -> dict[str, Any]:
-    """The ``access_control`` block: default deny, one subject and policy per user."""
+def _subject(user: str, cert_cn: bool) -> dict[str, Any]:
+    subject: dict[str, Any] = {"id": user, "usernames": [user]}
+    if cert_cn:
+        subject["cert_common_names"] = [user]
+    return subject
+
+
+def access_control(
+    run: str, uav_ids: Iterable[int], *, require_cert_cn: bool = False
+) -> dict[str, Any]:
+    """The ``access_control`` block: default deny, one subject and policy per user.
+
+    ``require_cert_cn`` (mTLS) makes each subject match only a link whose client certificate
+    CN equals the user name *and* whose usrpwd user is that name.
+    """
     ids = _check_ids(uav_ids)
     rules = simhost_rules(run)
-    subjects: list[dict[str, Any]] = [{"id": SIMHOST_USER, "usernames": [SIMHOST_USER]}]
+    subjects: list[dict[str, Any]] = [_subject(SIMHOST_USER, require_cert_cn)]
     policies: list[dict[str, Any]] = [
         {
             "id": f"{SIMHOST_USER}-policy",
@@ -232,7 +245,7 @@ def access_control(run: str, uav_ids: Iterable[int]) -> dict[str, Any]:
         user = companion_user(k)
         own = companion_rules(run, k)
         rules += own
-        subjects.append({"id": user, "usernames": [user]})
+        subjects.append(_subject(user, require_cert_cn))
         policies.append(
             {"id": f"{user}-policy", "rules": [r["id"] for r in own], "subjects": [user]}
         )
@@ -320,7 +333,8 @@ def router_config(
     """Router config: listens, requires usrpwd, default-deny ACL for ``run``.
 
     With ``tls`` every listen endpoint must be ``tls/...`` and ``transport/link/protocols`` is
-    restricted to ``["tls"]``; ``mtls`` also requires client certificates.
+    restricted to ``["tls"]``; ``mtls`` also requires client certificates and binds each ACL
+    subject to the certificate CN (= user name) as well as to the password.
     """
     endpoints = [_check_endpoint(e) for e in listen_endpoints]
     if not endpoints:
@@ -336,7 +350,7 @@ def router_config(
         "listen": {"endpoints": endpoints},
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}, "delay": 0},
         "transport": transport,
-        "access_control": access_control(run, uav_ids),
+        "access_control": access_control(run, uav_ids, require_cert_cn=mtls and tls is not None),
     }
 
 
@@ -390,6 +404,7 @@ def secure_mission_configs(
     credentials: Mapping[str, Credentials] | None = None,
     tls_ca: Path | None = None,
     router_tls: TlsFiles | None = None,
+    client_tls: Mapping[str, TlsFiles] | None = None,
 ) -> SecureConfigs:
     """Write everything a secured mission needs into ``out_dir`` (created, files mode 0600).
 
@@ -398,7 +413,9 @@ def secure_mission_configs(
     the router: its local entities are not subject to the ACL), ``simhost-client.json5``,
     ``companion-<k>.json5``. ``connect_endpoint`` defaults to ``listen_endpoint`` (use the router's
     reachable address for several hosts). With ``router_tls`` (server cert) the router listens on
-    TLS and clients verify it with ``tls_ca`` (default ``router_tls.ca_cert``).
+    TLS and clients verify it with ``tls_ca`` (default ``router_tls.ca_cert``). With
+    ``client_tls`` (user name -> that user's cert and key, CN = user name) as well, the link is
+    mutual TLS and the ACL subjects require both the password and the certificate CN.
     """
     ids = _check_ids(range(n_uavs) if isinstance(n_uavs, int) else n_uavs)
     out = Path(out_dir)
@@ -407,19 +424,34 @@ def secure_mission_configs(
     missing = [u for u in mission_users(ids) if u not in creds]
     if missing:
         raise InvalidSecuritySetting("credentials", sorted(creds), f"missing users {missing}")
+    mtls = client_tls is not None
+    if mtls:
+        if router_tls is None:
+            raise InvalidSecuritySetting("client_tls", sorted(client_tls), "mTLS needs router_tls")
+        lacking = [u for u in mission_users(ids) if u not in client_tls]
+        if lacking:
+            raise InvalidSecuritySetting("client_tls", sorted(client_tls), f"no cert for {lacking}")
     dictionary = write_dictionary_file(out / "users.txt", creds)
     router = router_config(
-        run, ids, dictionary_file=dictionary, listen_endpoints=[listen_endpoint], tls=router_tls
+        run,
+        ids,
+        dictionary_file=dictionary,
+        listen_endpoints=[listen_endpoint],
+        tls=router_tls,
+        mtls=mtls,
     )
     router_path = _write_private(out / "router.json5", to_json5(router))
     endpoint = _check_endpoint(connect_endpoint or listen_endpoint)
-    client_tls = None
-    if router_tls is not None or tls_ca is not None:
-        ca = tls_ca if tls_ca is not None else router_tls.ca_cert  # type: ignore[union-attr]
-        client_tls = TlsFiles(ca_cert=Path(ca))
+    ca: Path | None = tls_ca
+    if ca is None and router_tls is not None:
+        ca = router_tls.ca_cert
 
     def write_client(name: str, user: str) -> Path:
-        cfg = client_config([endpoint], creds[user], tls=client_tls)
+        tls = None
+        if ca is not None:
+            own = client_tls[user] if client_tls is not None else None
+            tls = TlsFiles(ca_cert=Path(ca), cert=own and own.cert, key=own and own.key)
+        cfg = client_config([endpoint], creds[user], tls=tls, mtls=mtls)
         return _write_private(out / f"{name}.json5", to_json5(cfg))
 
     simhost_path = write_client("simhost-client", SIMHOST_USER)
