@@ -8,12 +8,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
+TWO_PI = 2.0 * math.pi
 
 
 def wrap_angle_diff(angle_rad: ArrayLike) -> FloatArray:
     """Wrap angle differences into (-pi, pi]."""
     a = np.asarray(angle_rad, dtype=float)
-    return math.pi - np.remainder(math.pi - a, 2.0 * math.pi)
+    # a + 2π·floor((π - a)/2π): one floor instead of a (slow) float remainder.
+    return a + TWO_PI * np.floor((math.pi - a) * (1.0 / TWO_PI))
 
 
 def eq22_weights(n_circle_emitters: int) -> FloatArray:
