@@ -1,0 +1,376 @@
+"""The mission conductor: the ground station and the round clock of a live mission.
+
+* As ground station (MAVLink GCS 255/190, one :class:`protocol.mavlink.MavlinkLink` per vehicle
+  TCP port) it sets GUIDED, arms and takes every vehicle off to a common altitude.
+* It waits until every companion's liveliness token is up.
+* Per round of the schedule it publishes the :class:`~protocol.messages.RoundAnnouncement`, has
+  the sensor publish every receiver's observation, and waits for each receiver's round report
+  (``done``, ``held_*`` ...) until ``round_timeout_s``: a late or missing companion is recorded in
+  the round's ``late`` list and logged, never waited for forever.
+* After each round it reads the true positions and compares them with the planner's predicted
+  ones (the float32-transport simulation of the same schedule).
+
+The pure pieces (:func:`receivers_of`, :func:`round_plans`, :func:`score_identification`) are
+separate so they can be tested without sockets.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+import zenoh
+
+from protocol import keys
+from protocol.errors import ProtocolError
+from protocol.geometry import Formation
+from protocol.messages import CompanionStatus, RoundAnnouncement, decode, encode
+from simhost.events import EventLog
+from simhost.report import max_distance_m
+from simhost.sensor import RoundTracks
+from simhost.sensor_service import SensorService
+
+
+class ConductorError(RuntimeError):
+    """The mission cannot proceed (a vehicle refused a command, companions never came up)."""
+
+
+class ConductedVehicle(Protocol):
+    drone_id: int
+
+    @property
+    def position_xy(self) -> np.ndarray: ...
+
+    @property
+    def altitude_m(self) -> float: ...
+
+    def wait_for_target(self, target_ned: tuple[float, float, float], timeout_s: float) -> bool: ...
+
+
+# ---- pure helpers ------------------------------------------------------------------------------
+
+
+def receivers_of(emitters: Iterable[int], n_drones: int) -> tuple[int, ...]:
+    """Every drone that does not emit (FY00 and FY01 always emit)."""
+    em = set(emitters)
+    return tuple(k for k in range(n_drones) if k not in em)
+
+
+@dataclass(frozen=True)
+class RoundPlan:
+    """One round to execute: emitters (with 0 and 1), receivers, step index, prediction."""
+
+    round: int
+    emitters: tuple[int, ...]
+    receivers: tuple[int, ...]
+    k_outer: int
+    predicted_xy: np.ndarray | None = None
+
+
+def round_plans(
+    schedule: Sequence[Sequence[int]],
+    n_drones: int,
+    predicted_xy: Sequence[np.ndarray] | None = None,
+) -> list[RoundPlan]:
+    """Turn a schedule (the emitters of each round) into round plans.
+
+    ``schedule[r]`` lists round r's emitters; FY00 and FY01 are added when missing. ``predicted_xy``
+    (optional) holds the planner's positions after each round, shape (n_drones, 2) each.
+    """
+    if predicted_xy is not None and len(predicted_xy) != len(schedule):
+        raise ValueError(f"prediction has {len(predicted_xy)} rounds, the schedule {len(schedule)}")
+    plans = []
+    for r, picks in enumerate(schedule):
+        em = tuple(sorted({0, 1, *(int(e) for e in picks)}))
+        if any(not 0 <= e < n_drones for e in em):
+            raise ValueError(f"round {r}: emitters {em} outside 0..{n_drones - 1}")
+        pred = None if predicted_xy is None else np.asarray(predicted_xy[r], dtype=float)
+        plans.append(RoundPlan(r, em, receivers_of(em, n_drones), r, pred))
+    return plans
+
+
+def identification_labels(ident: Mapping[str, Any] | None) -> dict[int, int]:
+    """Track -> emitter labels a companion reported (``identification["labels"]`` or the dict
+    itself when its keys are track numbers); unknown shapes give an empty dict."""
+    if not ident:
+        return {}
+    raw = ident.get("labels", ident.get("tracks", ident))
+    out: dict[int, int] = {}
+    if isinstance(raw, Mapping):
+        for t, e in raw.items():
+            if str(t).isdigit() and isinstance(e, int) and not isinstance(e, bool):
+                out[int(t)] = e
+    return out
+
+
+def score_identification(
+    ident: Mapping[str, Any] | None, tracks: RoundTracks, hidden: Iterable[int]
+) -> tuple[int, int]:
+    """(labels made for hidden emitters, how many right) against the sensor's track truth."""
+    hidden_set = set(hidden)
+    made = right = 0
+    for track, emitter in identification_labels(ident).items():
+        if not 0 <= track < len(tracks.emitters_by_track):
+            made += 1
+            continue
+        truth = tracks.emitters_by_track[track]
+        if truth not in hidden_set:
+            continue
+        made += 1
+        right += int(truth == emitter)
+    return made, right
+
+
+# ---- the live conductor ------------------------------------------------------------------------
+
+
+@dataclass
+class RoundResult:
+    round: int
+    emitters: tuple[int, ...]
+    receivers: tuple[int, ...]
+    reports: dict[int, CompanionStatus]
+    late: list[int]
+    live_xy: np.ndarray
+    wall_s: float
+    max_live_vs_planned_m: float | None
+    max_error_m: float
+    published: list[int] = field(default_factory=list)
+
+
+class Conductor:
+    """Round clock of one run on a Zenoh session; see the module docstring."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        run: str,
+        sensor: SensorService,
+        vehicles: Mapping[int, ConductedVehicle],
+        formation: Formation,
+        *,
+        explore: str = "predict",
+        round_timeout_s: float = 10.0,
+        events: EventLog | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self._session = session
+        self.run_name = keys.check_run(run)
+        self.sensor = sensor
+        self.vehicles = dict(vehicles)
+        self.formation = formation
+        self.explore = explore
+        self.round_timeout_s = float(round_timeout_s)
+        self.events = events or EventLog()
+        self._clock = clock
+        self._cond = threading.Condition()
+        self._reports: dict[tuple[int, int], CompanionStatus] = {}
+        self.latest: dict[int, CompanionStatus] = {}
+        self.alive: set[int] = set()
+        self.counters: dict[str, int] = {"status_received": 0, "status_rejected": 0}
+        self._round_pub: Any = None
+        self._subs: list[Any] = []
+        self._links: dict[int, Any] = {}
+
+    # ---- zenoh side ------------------------------------------------------------------------
+
+    def start(self) -> None:
+        self._round_pub = self._session.declare_publisher(
+            keys.round_key(self.run_name), encoding=zenoh.Encoding.APPLICATION_JSON
+        )
+        self._subs.append(
+            self._session.declare_subscriber(keys.status_selector(self.run_name), self._on_status)
+        )
+        self._subs.append(
+            self._session.liveliness().declare_subscriber(
+                keys.alive_selector(self.run_name), self._on_alive, history=True
+            )
+        )
+
+    def _on_status(self, sample: zenoh.Sample) -> None:
+        try:
+            st = decode(sample.payload.to_bytes(), CompanionStatus, n_drones=len(self.vehicles))
+        except ProtocolError as exc:
+            with self._cond:
+                self.counters["status_rejected"] += 1
+            self.events.log("status_rejected", key=str(sample.key_expr), error=str(exc))
+            return
+        with self._cond:
+            self.counters["status_received"] += 1
+            prev = self.latest.get(st.uav)
+            if prev is None or st.seq >= prev.seq:
+                self.latest[st.uav] = st
+            if st.is_round_report and st.round >= 0:
+                self._reports.setdefault((st.round, st.uav), st)
+            self._cond.notify_all()
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        k = keys.uav_from_key(str(sample.key_expr))
+        if k is None:
+            return
+        up = sample.kind == zenoh.SampleKind.PUT
+        with self._cond:
+            if up:
+                self.alive.add(k)
+            else:
+                self.alive.discard(k)
+            self._cond.notify_all()
+        self.events.log("companion_up" if up else "companion_down", uav=k)
+
+    def wait_companions(self, ids: Iterable[int], timeout_s: float) -> list[int]:
+        """Wait until every companion in ``ids`` is alive; returns those still missing."""
+        want = set(ids)
+        deadline = self._clock() + timeout_s
+        with self._cond:
+            while not want <= self.alive:
+                left = deadline - self._clock()
+                if left <= 0:
+                    break
+                self._cond.wait(min(left, 0.1))
+            return sorted(want - self.alive)
+
+    def wait_round_publisher(self, timeout_s: float) -> bool:
+        deadline = self._clock() + timeout_s
+        while not self._round_pub.matching_status.matching:
+            if self._clock() >= deadline:
+                return False
+            time.sleep(0.005)
+        return True
+
+    # ---- MAVLink ground station ------------------------------------------------------------
+
+    def prepare_vehicles(
+        self,
+        urls: Mapping[int, str],
+        *,
+        altitude_m: float,
+        signing_key: bytes | None = None,
+        timeout_s: float = 10.0,
+    ) -> None:
+        """Connect as GCS to each vehicle, set GUIDED, arm, take off to ``altitude_m``."""
+        from protocol.mavlink import MavlinkLink
+
+        for k, url in sorted(urls.items()):
+            link = MavlinkLink(
+                url,
+                source_system=255,
+                source_component=190,
+                target_system=k + 1,
+                signing_key=signing_key,
+                is_gcs=True,
+            )
+            link.start()
+            self._links[k] = link
+        for k, link in sorted(self._links.items()):
+            link.wait_vehicle(timeout_s)
+            for what, call in (
+                ("GUIDED", lambda lk=link: lk.set_mode("GUIDED", timeout_s=timeout_s)),
+                ("arm", lambda lk=link: lk.arm(timeout_s=timeout_s)),
+                ("takeoff", lambda lk=link: lk.takeoff(altitude_m, timeout_s=timeout_s)),
+            ):
+                result = call()
+                if result != 0:
+                    raise ConductorError(f"vehicle FY{k:02d} refused {what}: COMMAND_ACK {result}")
+            self.events.log("vehicle_ready", uav=k, altitude_m=altitude_m)
+        deadline = self._clock() + timeout_s
+        for k, v in sorted(self.vehicles.items()):
+            while abs(v.altitude_m - altitude_m) > 0.05:
+                if self._clock() > deadline:
+                    raise ConductorError(
+                        f"vehicle FY{k:02d} at {v.altitude_m:.2f} m, not {altitude_m} m after "
+                        f"{timeout_s} s"
+                    )
+                time.sleep(0.02)
+
+    def link_counters(self) -> dict[int, dict[str, int]]:
+        return {k: dict(link.counters) for k, link in self._links.items()}
+
+    # ---- rounds ----------------------------------------------------------------------------
+
+    def live_xy(self) -> np.ndarray:
+        return np.stack([self.vehicles[k].position_xy for k in sorted(self.vehicles)])
+
+    def run_round(self, plan: RoundPlan) -> RoundResult:
+        t0 = self._clock()
+        ann = RoundAnnouncement(
+            run=self.run_name,
+            round=plan.round,
+            emitters=plan.emitters,
+            receivers=plan.receivers,
+            explore=self.explore,
+            k_outer=plan.k_outer,
+            deadline_s=self.round_timeout_s,
+        )
+        self.sensor.begin_round(ann)
+        self._round_pub.put(encode(ann))
+        self.events.log(
+            "round_start", round=plan.round, emitters=plan.emitters, receivers=plan.receivers
+        )
+        published = self.sensor.publish_round(plan.receivers)
+        deadline = t0 + self.round_timeout_s
+        with self._cond:
+            while True:
+                missing = [k for k in plan.receivers if (plan.round, k) not in self._reports]
+                left = deadline - self._clock()
+                if not missing or left <= 0:
+                    break
+                self._cond.wait(min(left, 0.1))
+            reports = {
+                k: self._reports[(plan.round, k)]
+                for k in plan.receivers
+                if (plan.round, k) in self._reports
+            }
+        late = sorted(set(plan.receivers) - set(reports))
+        for k in late:
+            self.events.log("round_report_missing", round=plan.round, uav=k)
+        # Wait for each reported target to be reached (kinematic dynamics take time).
+        for k, st in reports.items():
+            if st.target_ned is not None:
+                left = max(0.0, deadline - self._clock())
+                if not self.vehicles[k].wait_for_target(tuple(st.target_ned), max(left, 0.5)):
+                    self.events.log("target_not_reached", round=plan.round, uav=k)
+        self.sensor.end_round()
+        live = self.live_xy()
+        desired = self.formation.all_desired_xy()
+        lvp = None if plan.predicted_xy is None else max_distance_m(live, plan.predicted_xy)
+        result = RoundResult(
+            round=plan.round,
+            emitters=plan.emitters,
+            receivers=plan.receivers,
+            reports=reports,
+            late=late,
+            live_xy=live,
+            wall_s=self._clock() - t0,
+            max_live_vs_planned_m=lvp,
+            max_error_m=max_distance_m(live, desired),
+            published=published,
+        )
+        self.events.log(
+            "round_end",
+            round=plan.round,
+            states={k: st.state for k, st in reports.items()},
+            late=late,
+            max_error_m=result.max_error_m,
+            max_live_vs_planned_m=lvp,
+            wall_s=result.wall_s,
+        )
+        return result
+
+    def close(self) -> None:
+        for link in self._links.values():
+            with contextlib.suppress(Exception):
+                link.close()
+        self._links.clear()
+        for s in self._subs:
+            with contextlib.suppress(Exception):
+                s.undeclare()
+        self._subs.clear()
+        if self._round_pub is not None:
+            with contextlib.suppress(Exception):
+                self._round_pub.undeclare()
+            self._round_pub = None

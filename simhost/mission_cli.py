@@ -1,0 +1,130 @@
+"""``emcon-simhost mission``: run a live SITL mission with ten companion processes.
+
+Examples::
+
+    emcon-simhost mission                                  # Table 9, predict, GA-IADNS, defaults
+    emcon-simhost mission --explore probe --out out/probe
+    emcon-simhost mission --no-spawn --zenoh-listen tcp/0.0.0.0:7447   # companions elsewhere
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+from simhost.mission import DEFAULT_BASE_PORT, MissionConfig, MissionError, run_mission
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--start",
+        default="table9",
+        help="start positions: table9 | random:<fraction>:<seed> | FILE (JSON) [table9]",
+    )
+    p.add_argument("--explore", choices=("probe", "predict"), default="predict")
+    p.add_argument("--algorithm", choices=("ga-iadns", "ga", "round-robin"), default="ga-iadns")
+    p.add_argument("--schedule", metavar="FILE", help="load the schedule instead of planning")
+    p.add_argument("--rounds", type=int, help="rounds (N_adj) of the schedule [30]")
+    p.add_argument("--dynamics", choices=("instant", "kinematic"), default="instant")
+    p.add_argument("--noise-deg", type=float, default=0.0, help="bearing noise std, degrees [0]")
+    p.add_argument(
+        "--miss-probability", type=float, default=0.0, help="chance a signal is missed [0]"
+    )
+    p.add_argument(
+        "--hide-emitter-ids",
+        action="store_true",
+        help="withhold every emitter number but FY00's and FY01's",
+    )
+    p.add_argument("--signing", action="store_true", help="MAVLink 2 signing (key in --out)")
+    p.add_argument("--no-spawn", action="store_true", help="do not start companions; wait for them")
+    p.add_argument("--base-port", type=int, default=DEFAULT_BASE_PORT, help="FY0k: base+10k")
+    p.add_argument("--out", default="out/mission", help="output directory [out/mission]")
+    p.add_argument("--json", dest="json_path", help="also write report.json here")
+    p.add_argument("--seed", type=int, default=1, help="planner and sensor seed [1]")
+    p.add_argument("--run", default="mission", help="run name (Zenoh key chunk) [mission]")
+    p.add_argument(
+        "--zenoh-listen",
+        default="tcp/127.0.0.1:7447",
+        help="endpoint of the embedded router [tcp/127.0.0.1:7447]",
+    )
+    p.add_argument("--router", metavar="ENDPOINT", help="use an external router instead")
+    p.add_argument("--altitude-m", type=float, default=10.0)
+    p.add_argument("--round-timeout-s", type=float, default=10.0)
+    p.add_argument("--companion-timeout-s", type=float, default=30.0)
+    p.add_argument(
+        "--companion-arg",
+        action="append",
+        default=[],
+        metavar="ARG",
+        help="extra argument for every companion (repeatable; use --companion-arg=--flag)",
+    )
+    p.add_argument("--gcs-udp", metavar="HOST:PORT", help="stream to a ground station (UDP)")
+    p.add_argument("--generations", type=int, help="planner generations (GA)")
+    p.add_argument("--population", type=int, help="planner population (GA)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+
+
+def config_from_args(args: argparse.Namespace) -> MissionConfig:
+    return MissionConfig(
+        start=args.start,
+        explore=args.explore,
+        algorithm=args.algorithm,
+        schedule_file=args.schedule,
+        rounds=args.rounds,
+        dynamics=args.dynamics,
+        noise_deg=args.noise_deg,
+        miss_probability=args.miss_probability,
+        hide_emitter_ids=args.hide_emitter_ids,
+        signing=args.signing,
+        spawn=not args.no_spawn,
+        base_port=args.base_port,
+        out_dir=args.out,
+        json_path=args.json_path,
+        seed=args.seed,
+        run=args.run,
+        zenoh_listen=args.zenoh_listen,
+        router=args.router,
+        altitude_m=args.altitude_m,
+        round_timeout_s=args.round_timeout_s,
+        companion_timeout_s=args.companion_timeout_s,
+        companion_args=tuple(args.companion_arg),
+        gcs_udp=args.gcs_udp,
+        plan_generations=args.generations,
+        plan_population=args.population,
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        cfg = config_from_args(args)
+    except ValueError as exc:
+        print(f"emcon-simhost mission: {exc}", file=sys.stderr)
+        return 2
+    t0 = time.monotonic()
+
+    def progress(line: str) -> None:
+        if not args.quiet:
+            print(f"[{time.monotonic() - t0:6.2f} s] {line}", flush=True)
+
+    try:
+        rep = run_mission(cfg, progress)
+    except (MissionError, ValueError, OSError) as exc:
+        print(f"emcon-simhost mission: {exc}", file=sys.stderr)
+        return 1
+    s = rep["summary"]
+    print(
+        json.dumps(
+            {
+                "out": cfg.out_dir,
+                "rounds": s["rounds_completed"],
+                "final_max_error_m": s["final_max_error_m"],
+                "max_live_vs_planned_m": s["max_live_vs_planned_m"],
+                "late_reports": s["late_reports"],
+                "wall_s": round(rep["timings"]["total_s"], 2),
+            }
+        ),
+        flush=True,
+    )
+    return 0 if rep.get("complete") and s["late_reports"] == 0 else 3

@@ -1,0 +1,240 @@
+"""Mission report: the ``report.json`` dictionary, its summary figures and ``report.md``.
+
+The report is a plain JSON-able dict built by :mod:`simhost.mission`. Keys used here:
+
+* ``formation``: ``{"radius_m", "n_circle"}``;
+* ``desired_xy``, ``initial_xy``, ``planned_final_xy``, ``live_final_xy``: lists of ``[x, y]``
+  (formation frame, metres), row k is FY0k;
+* ``rounds``: list of ``{"round", "emitters", "receivers", "live_xy", "planned_xy",
+  "max_live_vs_planned_m", "max_error_m", ...}``;
+* ``config``, ``timings``, ``counters``, ``identifications``, ``summary`` (free-form dicts).
+
+Pure: no I/O except the two ``write_*`` helpers.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from protocol.geometry import Formation, wrap_pi, xy_to_polar
+
+REPORT_SCHEMA = 1
+
+
+def formation_of(report: Mapping[str, Any]) -> Formation:
+    f = report.get("formation", {})
+    return Formation(radius_m=float(f.get("radius_m", 100.0)), n_circle=int(f.get("n_circle", 9)))
+
+
+def deviations(xy: ArrayLike, desired_xy: ArrayLike) -> dict[str, list[float]]:
+    """Per-drone deviations of ``xy`` from ``desired_xy``: distance, radial, angular, x, y.
+
+    Angular deviations are in degrees (report edge); FY00's angle is 0 by convention.
+    """
+    p = np.asarray(xy, dtype=float)
+    d = np.asarray(desired_xy, dtype=float)
+    rho, theta = xy_to_polar(p)
+    rho_d, theta_d = xy_to_polar(d)
+    dtheta = np.degrees(np.asarray(wrap_pi(theta - theta_d)))
+    dtheta = np.where(rho_d > 0, dtheta, 0.0)
+    return {
+        "distance_m": np.hypot(*(p - d).T).tolist(),
+        "radial_m": (rho - rho_d).tolist(),
+        "angular_deg": dtheta.tolist(),
+        "x_m": (p[:, 0] - d[:, 0]).tolist(),
+        "y_m": (p[:, 1] - d[:, 1]).tolist(),
+    }
+
+
+def max_distance_m(a: ArrayLike, b: ArrayLike) -> float:
+    """Largest per-drone distance between two position sets of shape (n, 2)."""
+    pa = np.asarray(a, dtype=float)
+    pb = np.asarray(b, dtype=float)
+    if pa.shape != pb.shape:
+        raise ValueError(f"position sets differ in shape: {pa.shape} vs {pb.shape}")
+    return float(np.max(np.hypot(*(pa - pb).T))) if len(pa) else 0.0
+
+
+def summarise(report: Mapping[str, Any]) -> dict[str, Any]:
+    """Headline figures of a report (used for ``report["summary"]`` and the markdown header)."""
+    desired = report["desired_xy"]
+    live = report["live_final_xy"]
+    dev = deviations(live, desired)
+    out: dict[str, Any] = {
+        "final_max_error_m": float(np.max(dev["distance_m"])),
+        "final_max_radial_dev_m": float(np.max(np.abs(dev["radial_m"]))),
+        "final_max_angular_dev_deg": float(np.max(np.abs(dev["angular_deg"]))),
+    }
+    planned = report.get("planned_final_xy")
+    if planned is not None:
+        out["planned_final_max_error_m"] = max_distance_m(planned, desired)
+        out["final_live_vs_planned_m"] = max_distance_m(live, planned)
+    per_round = [
+        r["max_live_vs_planned_m"]
+        for r in report.get("rounds", [])
+        if r.get("max_live_vs_planned_m") is not None
+    ]
+    out["max_live_vs_planned_m"] = float(max(per_round)) if per_round else None
+    out["rounds_completed"] = len(report.get("rounds", []))
+    out["late_reports"] = sum(len(r.get("late", [])) for r in report.get("rounds", []))
+    return out
+
+
+def _fmt(value: float, digits: int = 6) -> str:
+    if value is None or not math.isfinite(value):
+        return "-"
+    return f"{value:.{digits}f}"
+
+
+def _arrow(dev: float, tol: float = 5e-7) -> str:
+    if abs(dev) <= tol:
+        return ""
+    return " ↑" if dev > 0 else " ↓"
+
+
+def polar_table(live_xy: Sequence[Sequence[float]], desired_xy: Sequence[Sequence[float]]) -> str:
+    """Table 11 style: ρ and θ of the live final positions against the desired ones."""
+    rho, theta = xy_to_polar(np.asarray(live_xy, dtype=float))
+    rho_d, theta_d = xy_to_polar(np.asarray(desired_xy, dtype=float))
+    lines = [
+        "| UAV | ρ live (m) | ρ desired (m) | Δρ (m) | θ live (°) | θ desired (°) | Δθ (°) |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for k in range(len(rho)):
+        th = math.degrees(float(theta[k])) if rho_d[k] > 0 or rho[k] > 1e-9 else 0.0
+        th_d = math.degrees(float(theta_d[k])) if rho_d[k] > 0 else 0.0
+        dth = math.degrees(float(wrap_pi(theta[k] - theta_d[k]))) if rho_d[k] > 0 else 0.0
+        if rho_d[k] > 0 and th - th_d > 180:
+            th -= 360.0
+        drho = float(rho[k] - rho_d[k])
+        lines.append(
+            f"| FY{k:02d} | {_fmt(rho[k])} | {_fmt(rho_d[k])} | {abs(drho):.6f}{_arrow(drho)} "
+            f"| {_fmt(th)} | {_fmt(th_d)} | {abs(dth):.6f}{_arrow(dth)} |"
+        )
+    return "\n".join(lines)
+
+
+def cartesian_table(
+    live_xy: Sequence[Sequence[float]], desired_xy: Sequence[Sequence[float]]
+) -> str:
+    """Table 12 style: x and y of the live final positions against the desired ones."""
+    p = np.asarray(live_xy, dtype=float)
+    d = np.asarray(desired_xy, dtype=float)
+    lines = [
+        "| UAV | x live (m) | x desired (m) | Δx (m) | y live (m) | y desired (m) | Δy (m) |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for k in range(len(p)):
+        dx, dy = float(p[k, 0] - d[k, 0]), float(p[k, 1] - d[k, 1])
+        lines.append(
+            f"| FY{k:02d} | {_fmt(p[k, 0])} | {_fmt(d[k, 0])} | {abs(dx):.6f}{_arrow(dx)} "
+            f"| {_fmt(p[k, 1])} | {_fmt(d[k, 1])} | {abs(dy):.6f}{_arrow(dy)} |"
+        )
+    return "\n".join(lines)
+
+
+def render_markdown(report: Mapping[str, Any]) -> str:
+    """``report.md``: headline, Table 11/12 style tables, per-round errors, counters."""
+    summary = report.get("summary") or summarise(report)
+    cfg = report.get("config", {})
+    timings = report.get("timings", {})
+    out = [
+        f"# Mission report: run `{report.get('run', '?')}`",
+        "",
+        "Configuration: "
+        + ", ".join(f"{k} = `{v}`" for k, v in cfg.items() if not isinstance(v, dict | list)),
+        "",
+        "## Result",
+        "",
+        f"- rounds completed: {summary.get('rounds_completed')}",
+        f"- live final max error against desired: {summary['final_max_error_m']:.3e} m "
+        f"(radial {summary['final_max_radial_dev_m']:.3e} m, "
+        f"angular {summary['final_max_angular_dev_deg']:.3e}°)",
+    ]
+    if summary.get("planned_final_max_error_m") is not None:
+        out.append(f"- planned final max error: {summary['planned_final_max_error_m']:.3e} m")
+    if summary.get("max_live_vs_planned_m") is not None:
+        out.append(
+            f"- live against planned, max over all rounds: {summary['max_live_vs_planned_m']:.3e} m"
+            f" (final {summary.get('final_live_vs_planned_m', float('nan')):.3e} m)"
+        )
+    out.append(f"- late or missing round reports: {summary.get('late_reports', 0)}")
+    if timings:
+        out.append("- timings: " + ", ".join(f"{k} {v:.2f} s" for k, v in timings.items()))
+    out += [
+        "",
+        "## Live final against desired positions, polar (Table 11 style)",
+        "",
+        polar_table(report["live_final_xy"], report["desired_xy"]),
+        "",
+        "## Live final against desired positions, cartesian (Table 12 style)",
+        "",
+        cartesian_table(report["live_final_xy"], report["desired_xy"]),
+        "",
+    ]
+    rounds = report.get("rounds", [])
+    if rounds:
+        out += [
+            "## Rounds",
+            "",
+            "| round | emitters | max error (m) | live vs planned (m) | wall (s) | late |",
+            "|---:|---|---:|---:|---:|---|",
+        ]
+        for r in rounds:
+            lvp = r.get("max_live_vs_planned_m")
+            out.append(
+                f"| {r['round']} | {','.join(str(e) for e in r['emitters'])} "
+                f"| {r.get('max_error_m', float('nan')):.3e} "
+                f"| {'-' if lvp is None else f'{lvp:.3e}'} | {r.get('wall_s', 0.0):.3f} "
+                f"| {','.join(str(k) for k in r.get('late', [])) or '-'} |"
+            )
+        out.append("")
+    idents = report.get("identifications") or {}
+    if idents:
+        out += [
+            "## Emitter identification per companion",
+            "",
+            "| UAV | identifications | right | held ambiguous (rounds) |",
+            "|---|---:|---:|---:|",
+        ]
+        for k, v in sorted(idents.items(), key=lambda kv: int(kv[0])):
+            out.append(
+                f"| FY{int(k):02d} | {v.get('count', 0)} | {v.get('right', 0)} "
+                f"| {v.get('held_ambiguous_rounds', 0)} |"
+            )
+        out.append("")
+    setpoints = (report.get("counters") or {}).get("setpoints_per_sysid") or {}
+    if setpoints:
+        out += ["## Setpoints received per vehicle (sysid: count)", ""]
+        out.append(", ".join(f"{s}: {n}" for s, n in sorted(setpoints.items(), key=_int_key)))
+        out.append("")
+    return "\n".join(out)
+
+
+def _int_key(kv: tuple[str, Any]) -> int:
+    return int(kv[0])
+
+
+def write_json(report: Mapping[str, Any], path: Path) -> None:
+    Path(path).write_text(json.dumps(report, indent=1, sort_keys=False, default=_jsonable) + "\n")
+
+
+def write_markdown(report: Mapping[str, Any], path: Path) -> None:
+    Path(path).write_text(render_markdown(report))
+
+
+def _jsonable(obj: object) -> object:
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, tuple | set | frozenset):
+        return list(obj)
+    raise TypeError(f"not JSON serialisable in the report: {type(obj).__name__}")

@@ -1,0 +1,277 @@
+"""The bearing sensor on Zenoh: round observations and the probe queryable.
+
+* ``emcon/<run>/uav/<k>/bearings``: :meth:`SensorService.publish_round` puts each receiver's
+  round observation (seq 0), measured with :class:`simhost.sensor.SensorModel` at the vehicle's
+  true position.
+* ``emcon/<run>/uav/<k>/probe``: a queryable per drone. The get's payload is a
+  :class:`~protocol.messages.ProbeRequest`; the service waits until vehicle k has applied the
+  requested (float32) target (``vehicle.wait_for_target``), then replies with a
+  :class:`~protocol.messages.BearingObservation` measured where the vehicle now is, on the same
+  tracks as the round. Requests for a foreign receiver, another round, a drone that does not
+  listen this round, or a target the vehicle never reaches are answered with an error reply and
+  counted.
+
+Probe queries are handled by one worker thread per drone, so a slow vehicle never stalls another
+drone's probes nor the session's callbacks.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import queue
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any, Protocol
+
+import numpy as np
+import zenoh
+
+from protocol import keys
+from protocol.errors import ProtocolError
+from protocol.messages import (
+    Bearing,
+    BearingObservation,
+    ProbeRequest,
+    RoundAnnouncement,
+    decode,
+    encode,
+)
+from simhost.sensor import Reading, RoundTracks, SensorError, SensorModel
+
+log = logging.getLogger(__name__)
+
+
+class SensedVehicle(Protocol):
+    """What the sensor needs from a simulated vehicle (``simhost.vehicles.SimVehicle``)."""
+
+    @property
+    def position_xy(self) -> np.ndarray: ...
+
+    def wait_for_target(self, target_ned: tuple[float, float, float], timeout_s: float) -> bool: ...
+
+
+def to_bearings(readings: Iterable[Reading]) -> tuple[Bearing, ...]:
+    return tuple(
+        Bearing(track=r.track, emitter=r.emitter, bearing_rad=r.bearing_rad) for r in readings
+    )
+
+
+class SensorService:
+    """Publishes observations and serves probes for one run; see the module docstring."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        run: str,
+        vehicles: Mapping[int, SensedVehicle],
+        model: SensorModel,
+        *,
+        probe_timeout_s: float = 2.0,
+        clock: Callable[[], float] = time.monotonic,
+        on_event: Callable[[str, dict[str, Any]], None] | None = None,
+    ) -> None:
+        self._session = session
+        self._run = keys.check_run(run)
+        self._vehicles = dict(vehicles)
+        self.model = model
+        self._probe_timeout_s = float(probe_timeout_s)
+        self._clock = clock
+        self._on_event = on_event or (lambda name, fields: None)
+        self._lock = threading.Lock()
+        self._round: RoundAnnouncement | None = None
+        self._tracks: RoundTracks | None = None
+        self.counters: Counter[str] = Counter()
+        self.probes_per_uav: Counter[int] = Counter()
+        self._publishers: dict[int, Any] = {}
+        self._queryables: list[Any] = []
+        self._queues: dict[int, queue.Queue[Any]] = {}
+        self._workers: list[threading.Thread] = []
+        self._closed = False
+
+    # ---- lifecycle -------------------------------------------------------------------------
+
+    def start(self) -> None:
+        for k in sorted(self._vehicles):
+            self._publishers[k] = self._session.declare_publisher(
+                keys.bearings_key(self._run, k), encoding=zenoh.Encoding.APPLICATION_JSON
+            )
+            q: queue.Queue[Any] = queue.Queue()
+            self._queues[k] = q
+            worker = threading.Thread(
+                target=self._probe_worker, args=(k, q), name=f"probe-{k}", daemon=True
+            )
+            worker.start()
+            self._workers.append(worker)
+            self._queryables.append(
+                self._session.declare_queryable(keys.probe_key(self._run, k), q.put)
+            )
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        for qa in self._queryables:
+            with contextlib.suppress(Exception):  # the session may be closed already
+                qa.undeclare()
+        for q in self._queues.values():
+            q.put(None)
+        for w in self._workers:
+            w.join(timeout=self._probe_timeout_s + 1.0)
+        for pub in self._publishers.values():
+            with contextlib.suppress(Exception):
+                pub.undeclare()
+
+    def __enter__(self) -> SensorService:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ---- rounds ----------------------------------------------------------------------------
+
+    def begin_round(self, announcement: RoundAnnouncement) -> RoundTracks:
+        """Make ``announcement`` the current round; returns its (seeded, shuffled) tracks."""
+        tracks = self.model.tracks(announcement.round, announcement.emitters)
+        with self._lock:
+            self._round = announcement
+            self._tracks = tracks
+        return tracks
+
+    def end_round(self) -> None:
+        with self._lock:
+            self._round = None
+            self._tracks = None
+
+    def wait_subscribers(self, receivers: Iterable[int], timeout_s: float) -> list[int]:
+        """Wait until each receiver's bearings publisher has a matching subscriber.
+
+        Returns the receivers still unmatched at the timeout (empty when all matched).
+        """
+        pending = set(receivers)
+        deadline = self._clock() + timeout_s
+        while pending:
+            pending = {k for k in pending if not self._publishers[k].matching_status.matching}
+            if not pending or self._clock() >= deadline:
+                break
+            time.sleep(0.005)
+        return sorted(pending)
+
+    def measure(self, receiver: int, seq: int) -> BearingObservation | None:
+        """Measure ``receiver`` now, in the current round; None when too few signals detected."""
+        with self._lock:
+            tracks = self._tracks
+        if tracks is None:
+            raise SensorError("no round in progress")
+        emitter_xy = {e: self._vehicles[e].position_xy for e in tracks.emitters_by_track}
+        readings = self.model.observe(
+            receiver, self._vehicles[receiver].position_xy, emitter_xy, tracks, seq=seq
+        )
+        if len(readings) < 2:
+            self.counters["observations_too_few_signals"] += 1
+            return None
+        self.counters["readings_missed"] += len(tracks.emitters_by_track) - len(readings)
+        return BearingObservation(
+            receiver=receiver,
+            round=tracks.round,
+            seq=seq,
+            t_s=self._clock(),
+            bearings=to_bearings(readings),
+        )
+
+    def publish_round(self, receivers: Iterable[int]) -> list[int]:
+        """Publish the round observation (seq 0) of every receiver; returns those published."""
+        sent = []
+        for k in receivers:
+            obs = self.measure(k, 0)
+            if obs is None:
+                self._on_event("observation_skipped", {"uav": k, "reason": "too few signals"})
+                continue
+            self._publishers[k].put(encode(obs))
+            self.counters["observations_published"] += 1
+            sent.append(k)
+        return sent
+
+    # ---- probes ----------------------------------------------------------------------------
+
+    def _probe_worker(self, k: int, q: queue.Queue[Any]) -> None:
+        while True:
+            query = q.get()
+            if query is None:
+                return
+            try:
+                self._answer_probe(k, query)
+            except Exception as exc:  # never let one bad query end the worker
+                self.counters["probe_errors"] += 1
+                log.exception("probe for uav %d failed", k)
+                self._reply_err(query, f"sensor error: {exc}")
+            finally:
+                with contextlib.suppress(Exception):
+                    query.drop()
+
+    def _reject(self, query: Any, reason: str, message: str, **fields: Any) -> None:
+        self.counters[f"probe_rejected_{reason}"] += 1
+        self._on_event("probe_rejected", {"reason": reason, "message": message, **fields})
+        self._reply_err(query, message)
+
+    @staticmethod
+    def _reply_err(query: Any, message: str) -> None:
+        with contextlib.suppress(Exception):
+            query.reply_err(message.encode())
+
+    def _answer_probe(self, k: int, query: Any) -> None:
+        self.counters["probe_requests"] += 1
+        payload = query.payload
+        if payload is None:
+            self._reject(query, "empty", f"probe for uav {k} without a ProbeRequest payload")
+            return
+        try:
+            req = decode(payload.to_bytes(), ProbeRequest)
+        except ProtocolError as exc:
+            self._reject(query, "malformed", f"bad ProbeRequest for uav {k}: {exc}", uav=k)
+            return
+        if req.receiver != k:
+            self._reject(
+                query,
+                "foreign_receiver",
+                f"ProbeRequest for receiver {req.receiver} on uav {k}'s probe key",
+                uav=k,
+                receiver=req.receiver,
+            )
+            return
+        with self._lock:
+            current = self._round
+        if current is None or req.round != current.round:
+            self._reject(
+                query,
+                "wrong_round",
+                f"ProbeRequest for round {req.round}, current round "
+                f"{None if current is None else current.round}",
+                uav=k,
+                round=req.round,
+            )
+            return
+        if k not in current.receivers:
+            self._reject(
+                query, "not_receiver", f"uav {k} does not listen in round {req.round}", uav=k
+            )
+            return
+        vehicle = self._vehicles[k]
+        if not vehicle.wait_for_target(tuple(req.target_ned), self._probe_timeout_s):
+            self._reject(
+                query,
+                "target_not_reached",
+                f"uav {k} did not reach target {req.target_ned} within {self._probe_timeout_s} s",
+                uav=k,
+            )
+            return
+        obs = self.measure(k, req.seq)
+        if obs is None:
+            self._reject(query, "too_few_signals", f"uav {k}: fewer than 2 signals detected", uav=k)
+            return
+        query.reply(query.key_expr, encode(obs))
+        self.counters["probe_replies"] += 1
+        self.probes_per_uav[k] += 1
