@@ -758,6 +758,7 @@ class MavlinkLink:
         link_id: int = 0,
         position_interval_us: int = 100_000,
         reconnect_delay_s: float = 0.2,
+        request_streams: bool = True,
     ) -> None:
         self.url = LinkUrl.parse(url)
         self.source_system = source_system
@@ -786,7 +787,8 @@ class MavlinkLink:
         self._wake_tx = threading.Event()
         self._threads: list[threading.Thread] = []
         self._listeners: list[Callable[[MavMessage], None]] = []
-        self._streams_requested = False
+        self._streams_requested = not request_streams
+        self._request_streams = request_streams
         self.last_error: str | None = None
 
     # ---------------------------------------------------------------- lifecycle
@@ -1098,7 +1100,7 @@ class MavlinkLink:
             if not first:
                 self._count("reconnects")
             first = False
-            self._streams_requested = False
+            self._streams_requested = not self._request_streams
             self._wake_tx.set()  # heartbeat right away so the vehicle sees us
             try:
                 self._read(sock, parser)
