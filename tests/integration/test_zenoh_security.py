@@ -30,6 +30,7 @@ from protocol.zenoh_security import (
     Credentials,
     InvalidSecuritySetting,
     SecureConfigs,
+    access_control,
     client_config,
     companion_user,
     secure_mission_configs,
@@ -311,6 +312,22 @@ def test_bad_settings_are_rejected(tmp_path: Path) -> None:
         )
     with pytest.raises(InvalidSecuritySetting, match="password"):
         Credentials("uav1", "has:colon")
+
+
+# --------------------------------------------------------------------------- docs template
+
+TEMPLATE = Path(__file__).resolve().parents[2] / "docs" / "zenoh" / "router-secure.json5"
+
+
+def test_docs_template_is_a_valid_config_with_the_generated_acl() -> None:
+    cfg = zenoh.Config.from_file(str(TEMPLATE))
+    assert json.loads(cfg.get_json("mode")) == "router"
+    assert json.loads(cfg.get_json("transport/link/protocols")) == ["tls"]
+    assert json.loads(cfg.get_json("transport/link/tls/enable_mtls")) is True
+    acl = json.loads(cfg.get_json("access_control"))
+    # zenoh fills unset subject fields (interfaces, zids, link_protocols) with null
+    acl["subjects"] = [{k: v for k, v in sub.items() if v is not None} for sub in acl["subjects"]]
+    assert acl == access_control("demo", range(3), require_cert_cn=True)
 
 
 # --------------------------------------------------------------------------- TLS / mTLS
