@@ -348,14 +348,14 @@ def run_mission(
             conductor.close()
         if sensor is not None:
             sensor.close()
+        if fleet is not None:
+            fleet.close()  # first, so no packet is counted after the counters are read
         vehicle_counters = (
             {v.drone_id: dict(v.counters) for v in fleet.vehicles} if fleet is not None else {}
         )
         final_live = (
             np.stack([v.position_xy for v in fleet.vehicles]) if fleet is not None else None
         )
-        if fleet is not None:
-            fleet.close()
         if session is not None:
             session.close()
         tlog.close()
