@@ -1,0 +1,1 @@
+"""Experiments of the paper's section 6, regenerated here (``emcon-simhost reproduce``)."""
