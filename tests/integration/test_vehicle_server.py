@@ -310,7 +310,7 @@ def test_global_position_follows_the_formation_frame(
     got.clear()
     assert wait_for(lambda: got, 2.0)
     m = got[-1]
-    lat, lon, rel = fleet[1].global_position()
+    lat, lon, _rel = fleet[1].global_position()
     x, y = fleet[1].position_xy  # (80, 50) in the formation frame
     assert (x, y) == pytest.approx((80.0, 50.0))
     assert m.lat == round(lat * 1e7) and m.lon == round(lon * 1e7)
