@@ -782,7 +782,8 @@ class VehicleServer:
                 continue
             due = self._next_due.get(mid, 0.0)
             if now >= due:
-                self._next_due[mid] = max(due + interval, now + interval * 0.5)
+                # keep the cadence; after a pause (or the first time) restart from now
+                self._next_due[mid] = due + interval if now - due < interval else now + interval
                 self._emit(mid, broadcast=True)
 
     def _emit(self, mid: int, *, broadcast: bool, cid: int | None = None) -> bool:

@@ -1,0 +1,96 @@
+"""An independent MAVLink client, MAVSDK-Python (native C++ core), flies a simulated vehicle."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import time
+from collections.abc import Iterator
+
+import pytest
+
+from protocol import mavlink as mav
+from simhost.vehicles import Fleet
+from tests.support.ports import free_base_port
+
+pytestmark = pytest.mark.integration
+
+mavsdk_asyncio = pytest.importorskip(
+    "mavsdk.asyncio", reason="MAVSDK-Python (pip install mavsdk) cannot be imported"
+)
+from mavsdk.asyncio.plugins.offboard import OffboardAsync, PositionNedYaw  # noqa: E402
+from mavsdk.asyncio.plugins.telemetry import TelemetryAsync  # noqa: E402
+
+
+@pytest.fixture
+def guided_vehicle() -> Iterator[Fleet]:
+    fleet = Fleet([(30.0, 40.0)], base_port=free_base_port(1))
+    fleet.start()
+    gcs = mav.MavlinkLink(fleet.url(0), source_system=255, source_component=190, is_gcs=True)
+    gcs.start()
+    try:
+        gcs.wait_vehicle(3.0)
+        assert gcs.set_mode("GUIDED") == 0
+        assert gcs.arm() == 0
+        assert gcs.takeoff(10.0) == 0
+        yield fleet
+    finally:
+        gcs.close()
+        fleet.close()
+
+
+async def _fly(fleet: Fleet) -> dict[str, object]:
+    vehicle = fleet[0]
+    port = fleet.servers[0].port
+    cfg = mavsdk_asyncio.Configuration.create_with_component_type(
+        mavsdk_asyncio.ComponentType.GROUND_STATION
+    )
+    out: dict[str, object] = {}
+    async with mavsdk_asyncio.Mavsdk(cfg) as sdk:
+        await sdk.add_any_connection(f"tcpout://127.0.0.1:{port}")
+        system = await sdk.first_autopilot(timeout_s=10.0)
+        assert system is not None, "MAVSDK did not discover the vehicle"
+        out["sysid"] = await system.get_system_id()
+        telemetry = TelemetryAsync(system)
+
+        async def first_finite() -> object:
+            async for pv in telemetry.subscribe_position_velocity_ned():
+                if math.isfinite(pv.position.north_m):
+                    return pv
+            raise AssertionError("telemetry stream ended")
+
+        pv = await asyncio.wait_for(first_finite(), 10.0)
+        out["telemetry_ned"] = (pv.position.north_m, pv.position.east_m, pv.position.down_m)
+        out["sim_ned"] = tuple(vehicle.position_ned.tolist())
+
+        offboard = OffboardAsync(system)
+        await offboard.set_position_ned(PositionNedYaw(3.0, 4.0, -10.0, 0.0))
+        await offboard.start()
+        await offboard.set_position_ned(PositionNedYaw(-12.5, 7.25, -15.0, 0.0))
+        loop = asyncio.get_running_loop()
+        out["arrived"] = await loop.run_in_executor(
+            None, vehicle.wait_for_target, (-12.5, 7.25, -15.0), 5.0
+        )
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 5.0:
+            pv = await telemetry.position_velocity_ned()
+            if abs(pv.position.north_m + 12.5) < 1e-3:
+                break
+            await asyncio.sleep(0.05)
+        out["telemetry_after"] = (pv.position.north_m, pv.position.east_m, pv.position.down_m)
+    return out
+
+
+def test_mavsdk_reads_and_moves_a_simhost_vehicle(guided_vehicle: Fleet) -> None:
+    vehicle = guided_vehicle[0]
+    out = asyncio.run(asyncio.wait_for(_fly(guided_vehicle), 40.0))
+    assert out["sysid"] == 1
+    assert out["telemetry_ned"] == pytest.approx(out["sim_ned"], abs=1e-4)
+    assert out["telemetry_ned"] == pytest.approx((0.0, 0.0, -10.0), abs=1e-4)
+    assert out["arrived"] is True
+    assert vehicle.position_ned.tolist() == [-12.5, 7.25, -15.0]
+    assert vehicle.position_xy.tolist() == [30.0 + 7.25, 40.0 - 12.5]
+    assert out["telemetry_after"] == pytest.approx((-12.5, 7.25, -15.0), abs=1e-4)
+    c = vehicle.counters
+    assert c["setpoints_applied"] >= 2  # MAVSDK streams its setpoint (20 Hz)
+    assert c["rejected_frame_or_mask"] == 0
