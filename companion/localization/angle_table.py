@@ -182,6 +182,7 @@ def alpha_interval(formation: Formation, offset: int, deviation_m: float) -> Alp
     dt = TWO_PI / BOUNDARY_SAMPLES
     out = []
     for sign, i in ((1.0, int(np.argmin(a))), (-1.0, int(np.argmax(a)))):
+        # minimise sign * alpha: sign = +1 finds the minimum, -1 the maximum
 
         def f(tt: float, sign: float = sign) -> float:
             return sign * float(_alpha_on_boundary(formation, k, deviation_m, np.array([tt]))[0])
@@ -189,7 +190,8 @@ def alpha_interval(formation: Formation, offset: int, deviation_m: float) -> Alp
         res = minimize_scalar(
             f, bounds=(t[i] - dt, t[i] + dt), method="bounded", options={"xatol": 1e-13}
         )
-        out.append(min(sign * float(res.fun), sign * float(a[i])) * sign)
+        best = min(float(res.fun), sign * float(a[i]))  # the better of Brent and the sweep
+        out.append(sign * best)
     return AlphaInterval(k, nominal, min(out[0], nominal), max(out[1], nominal))
 
 

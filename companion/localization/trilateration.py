@@ -32,6 +32,11 @@ sin(gamma - theta1 - theta2)``), and Eq. 9 / Table 5 is ``theta = pi + gamma -/+
 theta2)`` for ``alpha2 <> pi``, i.e. ``pi + gamma + sign(alpha2 - pi) * (beta2 + theta2)``.
 The arccot of Eq. 6-7 is evaluated as an ``atan2`` so that the quadrant is right.
 
+Conditioning. Near that circle the closed form loses digits faster than the problem itself
+requires (e.g. 1e-6 m against 1e-10 m for ``Formation(250, 12)`` receivers 60 m off their place),
+so by default (``polish=True``) the result gets Newton steps on the two angle equations
+(:func:`companion.localization.locate.refine`); ``polish=False`` returns the bare Eq. 4-9 value.
+
 The system is degenerate when ``sin Gamma = 0``: K on the circle through FY00, FY01, FY0X (the two
 inscribed-angle circles coincide) or K at FY00. :class:`DegenerateGeometry` is raised there.
 """
@@ -45,7 +50,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from companion.localization.errors import DegenerateGeometry
 from companion.localization.validation import check_angle, check_angles, check_unknown_emitter
-from protocol.geometry import PAPER_FORMATION, TWO_PI, Formation, wrap_2pi
+from protocol.geometry import (
+    PAPER_FORMATION,
+    TWO_PI,
+    Formation,
+    polar_to_xy,
+    wrap_2pi,
+    xy_to_polar,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -69,6 +81,7 @@ def trilaterate_many(
     alpha2_rad: ArrayLike,
     emitter: ArrayLike,
     formation: Formation = PAPER_FORMATION,
+    polish: bool = True,
 ) -> tuple[FloatArray, FloatArray]:
     """Vectorised :func:`trilaterate`: broadcasts ``alpha1_rad``, ``alpha2_rad`` and ``emitter``.
 
@@ -102,7 +115,36 @@ def trilaterate_many(
     sgn = np.sign(sin_g)
     b2 = np.arctan2(v * np.abs(sin_g), -(u - v * cos_g) * sgn)  # Eq. 7 (signed beta2)
     theta = wrap_2pi(gamma + math.pi - a2 - b2)  # Eq. 9 / Table 5
+    if polish:
+        rho, theta = _polish(rho, theta, a1, a2, x, formation)
     return rho, theta
+
+
+def _polish(
+    rho: FloatArray,
+    theta: FloatArray,
+    a1: FloatArray,
+    a2: FloatArray,
+    x: NDArray[np.int_],
+    formation: Formation,
+) -> tuple[FloatArray, FloatArray]:
+    from companion.localization.locate import refine  # local: locate imports nothing from here
+
+    shape = rho.shape
+    p0 = polar_to_xy(rho, theta).reshape(-1, 2)
+    xs = x.reshape(-1)
+    em = np.stack(
+        [np.broadcast_to(formation.desired_xy(1), (len(xs), 2)), _circle_xy(xs, formation)],
+        axis=1,
+    )
+    al = np.stack([a1.reshape(-1), a2.reshape(-1)], axis=-1)
+    p, _ = refine(formation.desired_xy(0), em, al, p0, max_iter=4)
+    r, t = xy_to_polar(p)
+    return r.reshape(shape), t.reshape(shape)
+
+
+def _circle_xy(ids: NDArray[np.int_], formation: Formation) -> FloatArray:
+    return polar_to_xy(formation.radius_m, (ids.astype(float) - 1.0) * formation.spacing_rad)
 
 
 def trilaterate(
@@ -110,6 +152,7 @@ def trilaterate(
     alpha2_rad: float,
     emitter: int,
     formation: Formation = PAPER_FORMATION,
+    polish: bool = True,
 ) -> tuple[float, float]:
     """Paper Eq. 4-9: the receiver's polar ``(rho_m, theta_rad)`` from two bearing angles.
 
@@ -121,5 +164,5 @@ def trilaterate(
     a1 = check_angle("alpha1_rad", alpha1_rad)
     a2 = check_angle("alpha2_rad", alpha2_rad)
     x = check_unknown_emitter(formation, emitter, None)
-    rho, theta = trilaterate_many(a1, a2, x, formation)
+    rho, theta = trilaterate_many(a1, a2, x, formation, polish)
     return float(rho), float(theta)
