@@ -134,18 +134,19 @@ def message_line(rec: Record) -> str:
     return f"{stamp} {rec.sysid:3d}/{rec.compid:<3d} {rec.type} {fields}"
 
 
-def _table(headers: Sequence[str], rows: Iterable[Sequence[object]]) -> str:
+def _table(headers: Sequence[str], rows: Iterable[Sequence[object]], left: int = 1) -> str:
+    """A plain-text table; the first ``left`` columns left-aligned, the rest right-aligned."""
     rows = [[str(c) for c in r] for r in rows]
     widths = [max([len(h), *(len(r[i]) for r in rows)]) for i, h in enumerate(headers)]
     line = "  ".join(
-        h.ljust(w) if i < 2 else h.rjust(w)
+        h.ljust(w) if i < left else h.rjust(w)
         for i, (h, w) in enumerate(zip(headers, widths, strict=True))
     )
     out = [line, "  ".join("-" * w for w in widths)]
     for r in rows:
         out.append(
             "  ".join(
-                c.ljust(w) if i < 2 else c.rjust(w)
+                c.ljust(w) if i < left else c.rjust(w)
                 for i, (c, w) in enumerate(zip(r, widths, strict=True))
             )
         )
@@ -165,22 +166,24 @@ def summary_table(records: Sequence[Record]) -> str:
         return "no messages"
     t0 = min(r.t_s for r in records)
     t1 = max(r.t_s for r in records)
-    stats: dict[tuple[int, str], _Stat] = {}
+    stats: dict[tuple[int, int, str], _Stat] = {}
     for r in records:
-        st = stats.setdefault((r.sysid, r.type), _Stat())
+        st = stats.setdefault((r.sysid, r.compid, r.type), _Stat())
         st.count += 1
         st.first_s = min(st.first_s, r.t_s)
         st.last_s = max(st.last_s, r.t_s)
     rows = []
-    for (sysid, typ), st in sorted(stats.items()):
+    for (sysid, compid, typ), st in sorted(stats.items()):
         span = st.last_s - st.first_s
         rate = f"{(st.count - 1) / span:.2f}" if st.count > 1 and span > 0 else "-"
-        rows.append((sysid, typ, st.count, rate, f"{st.first_s - t0:.3f}", f"{st.last_s - t0:.3f}"))
+        first, last = f"{st.first_s - t0:.3f}", f"{st.last_s - t0:.3f}"
+        rows.append((sysid, compid, typ, st.count, rate, first, last))
     head = (
         f"{len(records)} messages from {time.strftime('%Y-%m-%d %H:%M:%S', time.localtime(t0))}"
         f" over {t1 - t0:.3f} s; times in s from the first message\n"
     )
-    return head + _table(("sysid", "type", "count", "rate_hz", "first_s", "last_s"), rows)
+    headers = ("sysid", "compid", "type", "count", "rate_hz", "first_s", "last_s")
+    return head + _table(headers, rows, left=3)
 
 
 # -------------------------------------------------------------------------------------- targets

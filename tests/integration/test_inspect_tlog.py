@@ -100,13 +100,15 @@ def test_inspect_summary_matches(mission: dict[str, object]) -> None:
     res = subprocess.run(inspect_cmd(str(mission["tlog"])), capture_output=True, text=True,
                          timeout=60)  # fmt: skip
     assert res.returncode == 0, res.stderr
-    rows = re.findall(r"^\s*(\d+)\s+(\w+)\s+(\d+)\s", res.stdout, flags=re.M)
-    table = {(int(s), t): int(n) for s, t, n in rows}
+    rows = re.findall(r"^(\d+)\s+(\d+)\s+(\w+)\s+(\d+)\s", res.stdout, flags=re.M)
+    table = {(int(s), int(c), t): int(n) for s, c, t, n in rows}
     counters = mission["counters"]
     assert isinstance(counters, dict)
     for sysid, c in counters.items():
-        assert table[(sysid, "SET_POSITION_TARGET_LOCAL_NED")] == c["setpoints_received"]
-        assert table[(sysid, "HEARTBEAT")] >= 1
+        assert table[(sysid, 191, "SET_POSITION_TARGET_LOCAL_NED")] == c["setpoints_received"]
+        assert table[(sysid, 1, "HEARTBEAT")] >= 1  # the vehicle
+        assert table[(sysid, 191, "HEARTBEAT")] >= 1  # its companion
+        assert table[(255, 190, "COMMAND_LONG")] >= 3 * N_DRONES  # the GCS: mode, arm, takeoff
     assert "distances unknown: pass --origins" in res.stdout
 
 
@@ -173,8 +175,8 @@ def test_inspect_live_tcp_link() -> None:
     finally:
         fleet.close()
     assert res.returncode == 0, res.stderr
-    assert re.search(r"^\s*2\s+HEARTBEAT\s+[12]\s", res.stdout, flags=re.M), res.stdout
-    assert re.search(r"^\s*2\s+LOCAL_POSITION_NED\s+\d+", res.stdout, flags=re.M)
+    assert re.search(r"^2\s+1\s+HEARTBEAT\s+[12]\s", res.stdout, flags=re.M), res.stdout
+    assert re.search(r"^2\s+1\s+LOCAL_POSITION_NED\s+\d+", res.stdout, flags=re.M)
     assert follow.returncode == 0, follow.stderr
     hb_lines = [ln for ln in follow.stdout.splitlines() if " HEARTBEAT " in ln]
     assert 1 <= len(hb_lines) <= 2 and all("  1/1" in ln for ln in hb_lines)

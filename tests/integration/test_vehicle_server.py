@@ -259,6 +259,11 @@ def test_several_clients_at_once(fleet: Fleet, links: Callable[..., mav.MavlinkL
         assert c.wait_vehicle(3.0).sysid == 1
     assert fleet.servers[0].client_count == 3
     assert fleet.servers[1].client_count == 0
+    t0 = time.monotonic()
+    clients[1].close()
+    assert time.monotonic() - t0 < 1.0
+    assert wait_for(lambda: fleet.servers[0].client_count == 2)
+    assert clients[0].state is not None and clients[0].state.connected
 
 
 def test_stream_rates_are_settable(fleet: Fleet, links: Callable[..., mav.MavlinkLink]) -> None:
