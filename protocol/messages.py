@@ -37,7 +37,7 @@ MAX_ABS_TARGET_M = 1.0e6  # far beyond any formation; float32-safe
 MAX_ABS_TIME_S = 1.0e12
 MAX_COUNTERS = 64
 MAX_TEXT = 512
-MAX_JSON_DEPTH = 4
+MAX_JSON_DEPTH = 6
 MAX_ROUND = 2**31 - 1
 EXPLORE_MODES = ("probe", "predict")
 
@@ -115,7 +115,7 @@ def _vec(name: str, v: object, n: int, bound: float) -> tuple[float, ...]:
 
 
 def _json_value(name: str, v: object, depth: int) -> object:
-    """A bounded JSON value: finite numbers, short strings, bools, None, lists/dicts, depth <= 4."""
+    """A bounded JSON value: finite numbers, short strings, bools, None, lists/dicts, depth <= 6."""
     if depth > MAX_JSON_DEPTH:
         raise ProtocolError(name, f"nested deeper than {MAX_JSON_DEPTH}", None)
     if v is None or isinstance(v, bool):

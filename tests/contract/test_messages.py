@@ -285,7 +285,7 @@ def test_status_rules() -> None:
         ("target_ned", [1.0, 2.0]),
         ("position_estimate_xy", [1.0, 2.0, 3.0]),
         ("error_estimate_m", -1.0),
-        ("identification", {"deep": [[[[[1]]]]]}),
+        ("identification", {"deep": [[[[[[[1]]]]]]]}),
         ("probes", -3),
     ):
         o = obj(STATUS)

@@ -11,8 +11,14 @@ Child processes (daemons) connect to the router endpoint with ``--zenoh-connect`
 
 from __future__ import annotations
 
+import contextlib
+import json
+import signal
+import subprocess
+import sys
 import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -62,3 +68,57 @@ def _wait_until(
 @pytest.fixture
 def wait_until() -> Callable[..., Any]:
     return _wait_until
+
+
+class CompanionProcess:
+    """A running ``emcon-companion`` child process; stderr (JSON lines) goes to ``log_path``."""
+
+    def __init__(self, proc: subprocess.Popen[bytes], log_path: Path) -> None:
+        self.proc = proc
+        self.log_path = log_path
+
+    def events(self) -> list[dict[str, Any]]:
+        out = []
+        for line in self.log_path.read_text(errors="replace").splitlines():
+            with contextlib.suppress(ValueError):
+                out.append(json.loads(line))
+        return out
+
+    def stop(self, timeout_s: float = 3.0) -> int:
+        """SIGTERM and wait; returns the exit code (kills after ``timeout_s``)."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+        return self.proc.returncode
+
+
+@pytest.fixture
+def companion_process(tmp_path: Path) -> Iterator[Callable[..., CompanionProcess]]:
+    """Factory ``companion_process(*args) -> CompanionProcess`` running
+    ``python -m companion.cli *args`` (e.g. ``--uav 3 --mavlink tcp:... --zenoh-connect ...
+    --run r``); every process is stopped (SIGTERM, then kill) in teardown."""
+    started: list[CompanionProcess] = []
+
+    def start(*args: str) -> CompanionProcess:
+        log_path = tmp_path / f"companion-{len(started)}.jsonl"
+        log = log_path.open("wb")
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "companion.cli", *args],
+            stdout=subprocess.DEVNULL,
+            stderr=log,
+            start_new_session=True,
+        )
+        log.close()
+        cp = CompanionProcess(proc, log_path)
+        started.append(cp)
+        return cp
+
+    try:
+        yield start
+    finally:
+        for cp in started:
+            cp.stop()

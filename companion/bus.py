@@ -1,0 +1,119 @@
+"""Zenoh adapter of the companion: subscriptions into one queue, status, liveliness, probes.
+
+Zenoh callbacks only copy the payload into a bounded queue (``Inbox``); the daemon's single worker
+thread decodes and acts on it. A full queue drops the sample and counts ``queue_overflow``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import queue
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import zenoh
+
+from protocol import keys, zenoh_session
+from protocol.messages import CompanionStatus, ProbeRequest, encode
+
+INBOX_SIZE = 1024
+
+
+@dataclass(frozen=True)
+class Inbound:
+    kind: str  # "round" | "bearings"
+    key: str
+    payload: bytes
+    rx_monotonic_s: float
+
+
+class ProbeFailed(RuntimeError):
+    """A probe get returned no usable reply (timeout, error reply, or session closed)."""
+
+
+class Bus:
+    def __init__(
+        self,
+        run: str,
+        uav: int,
+        connect: list[str],
+        *,
+        config_file: str | Path | None = None,
+    ) -> None:
+        self.run = keys.check_run(run)
+        self.uav = keys.check_uav(uav)
+        self._now = time.monotonic
+        self.inbox: queue.Queue[Inbound] = queue.Queue(maxsize=INBOX_SIZE)
+        self.overflow = 0
+        self._lock = threading.Lock()
+        self._session: zenoh.Session | None = None
+        self._entities: list[object] = []
+        self._status_pub: zenoh.Publisher | None = None
+        self._token: zenoh.LivelinessToken | None = None
+        self._connect = connect
+        self._config_file = config_file
+
+    def open(self) -> None:
+        s = zenoh_session.open_client(self._connect, config_file=self._config_file)
+        self._session = s
+        self._status_pub = s.declare_publisher(
+            keys.status_key(self.run, self.uav), encoding=zenoh.Encoding.APPLICATION_JSON
+        )
+        self._entities.append(s.declare_subscriber(keys.round_key(self.run), self._on("round")))
+        self._entities.append(
+            s.declare_subscriber(keys.bearings_key(self.run, self.uav), self._on("bearings"))
+        )
+        self._token = s.liveliness().declare_token(keys.alive_key(self.run, self.uav))
+
+    def _on(self, kind: str):
+        def callback(sample: zenoh.Sample) -> None:
+            try:
+                item = Inbound(kind, str(sample.key_expr), sample.payload.to_bytes(), self._now())
+                self.inbox.put_nowait(item)
+            except queue.Full:
+                with self._lock:
+                    self.overflow += 1
+
+        return callback
+
+    def publish_status(self, status: CompanionStatus) -> None:
+        pub = self._status_pub
+        if pub is not None:
+            pub.put(encode(status))
+
+    def probe(self, request: ProbeRequest, timeout_s: float) -> bytes:
+        """One probe get; the first OK reply's payload. Raises :class:`ProbeFailed`."""
+        s = self._session
+        if s is None:
+            raise ProbeFailed("session closed")
+        try:
+            replies = s.get(
+                keys.probe_key(self.run, self.uav),
+                payload=encode(request),
+                timeout=timeout_s,
+            )
+            for reply in replies:
+                if reply.ok is not None:
+                    return reply.ok.payload.to_bytes()
+                err = reply.err
+                raise ProbeFailed(
+                    f"probe seq {request.seq}: error reply {err.payload.to_bytes()[:200]!r}"
+                    if err is not None
+                    else "error reply"
+                )
+        except ProbeFailed:
+            raise
+        except Exception as exc:  # zenoh errors (closed session, ...)
+            raise ProbeFailed(f"probe seq {request.seq}: {exc}") from exc
+        raise ProbeFailed(f"probe seq {request.seq}: no reply within {timeout_s:.2f} s")
+
+    def close(self) -> None:
+        s, self._session = self._session, None
+        if s is None:
+            return
+        if self._token is not None:
+            with contextlib.suppress(Exception):
+                self._token.undeclare()
+        s.close()

@@ -1,0 +1,161 @@
+"""``emcon-companion``: the per-UAV companion daemon (see :mod:`companion.daemon`).
+
+Example (drone FY03 of run ``demo``, vehicle on TCP 5790, simhost router on 7447)::
+
+    emcon-companion --uav 3 --mavlink tcp:127.0.0.1:5790 \
+        --zenoh-connect tcp/127.0.0.1:7447 --run demo --explore predict
+
+Stops on SIGINT/SIGTERM within 2 s (sessions closed). Logs one JSON object per line on stderr.
+Exit codes: 0 stopped by signal, 2 bad arguments, 1 start-up failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from pathlib import Path
+
+from companion.daemon import Companion, CompanionConfig
+from companion.logs import LEVELS, JsonLogger
+from companion.peje import SearchParams
+from protocol.geometry import Formation
+from protocol.mavlink import load_signing_key
+
+
+def build_parser() -> argparse.ArgumentParser:
+    d = SearchParams()
+    p = argparse.ArgumentParser(prog="emcon-companion", description=__doc__.split("\n")[0])
+    p.add_argument("--uav", type=int, required=True, help="this drone's number K (sysid K+1)")
+    p.add_argument("--mavlink", required=True, help="flight controller URL: tcp:H:P or udp:H:P")
+    p.add_argument(
+        "--zenoh-connect",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="Zenoh router endpoint, e.g. tcp/127.0.0.1:7447 (repeatable)",
+    )
+    p.add_argument("--run", required=True, help="run name (Zenoh key chunk)")
+    p.add_argument(
+        "--explore",
+        choices=("probe", "predict"),
+        default=None,
+        help="explore mode this companion accepts (default: follow the announcement)",
+    )
+    p.add_argument(
+        "--signing-key",
+        type=Path,
+        default=None,
+        help="MAVLink 2 signing key file (32 raw bytes or a passphrase)",
+    )
+    p.add_argument("--zenoh-config", type=Path, default=None, help="JSON5 Zenoh config file")
+    p.add_argument(
+        "--max-offset-m",
+        type=float,
+        default=40.0,
+        help="refuse targets farther than this from the start point (m)",
+    )
+    p.add_argument("--formation-radius-m", type=float, default=100.0)
+    p.add_argument("--n-circle", type=int, default=9, help="drones on the circle")
+    p.add_argument(
+        "--altitude-m",
+        type=float,
+        default=None,
+        help="hold this altitude (default: the altitude when armed in GUIDED)",
+    )
+    p.add_argument("--grid-w", type=int, default=d.w)
+    p.add_argument("--grid-h", type=int, default=d.h)
+    p.add_argument("--step0-m", type=float, default=d.step0_m)
+    p.add_argument("--n-inter", type=int, default=d.n_inter)
+    p.add_argument("--eta-inter", type=float, default=d.eta_inter)
+    p.add_argument("--eta-outer", type=float, default=d.eta_outer)
+    p.add_argument("--probe-timeout-s", type=float, default=2.0)
+    p.add_argument("--stream-rate-hz", type=float, default=4.0)
+    p.add_argument(
+        "--identify",
+        choices=("consistency", "hierarchical"),
+        default="consistency",
+        help="identification method for withheld emitter numbers",
+    )
+    p.add_argument(
+        "--deviation-m",
+        type=float,
+        default=20.0,
+        help="assumed max distance from the desired place (identification)",
+    )
+    p.add_argument(
+        "--bearing-noise-std-rad",
+        type=float,
+        default=0.0,
+        help="assumed per-bearing noise std (identification)",
+    )
+    p.add_argument("--log-level", choices=sorted(LEVELS), default="info")
+    return p
+
+
+def config_from_args(a: argparse.Namespace) -> CompanionConfig:
+    if not a.zenoh_connect and a.zenoh_config is None:
+        raise ValueError("give --zenoh-connect ENDPOINT or --zenoh-config FILE")
+    key = load_signing_key(a.signing_key) if a.signing_key is not None else None
+    return CompanionConfig(
+        uav=a.uav,
+        mavlink_url=a.mavlink,
+        zenoh_connect=tuple(a.zenoh_connect),
+        run=a.run,
+        explore=a.explore,
+        formation=Formation(radius_m=a.formation_radius_m, n_circle=a.n_circle),
+        search=SearchParams(
+            w=a.grid_w,
+            h=a.grid_h,
+            step0_m=a.step0_m,
+            n_inter=a.n_inter,
+            eta_inter=a.eta_inter,
+            eta_outer=a.eta_outer,
+        ),
+        max_offset_m=a.max_offset_m,
+        altitude_m=a.altitude_m,
+        signing_key=key,
+        zenoh_config=a.zenoh_config,
+        probe_timeout_s=a.probe_timeout_s,
+        stream_rate_hz=a.stream_rate_hz,
+        identify_method=a.identify,
+        deviation_m=a.deviation_m,
+        bearing_noise_std_rad=a.bearing_noise_std_rad,
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    log = JsonLogger(args.log_level, uav=args.uav, run=args.run)
+    try:
+        cfg = config_from_args(args)
+    except (ValueError, OSError) as exc:
+        log.error("bad_arguments", error=str(exc))
+        print(f"emcon-companion: {exc}", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+
+    def on_signal(signum: int, _frame: object) -> None:
+        log.info("signal", signal=signal.Signals(signum).name)
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    companion = Companion(cfg, log)
+    try:
+        companion.start()
+    except Exception as exc:
+        log.error("start_failed", error=repr(exc))
+        companion.close()
+        return 1
+    try:
+        while not stop.wait(0.1):
+            pass
+    finally:
+        companion.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

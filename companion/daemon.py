@@ -1,0 +1,542 @@
+"""The companion daemon: bearings over Zenoh in, SET_POSITION_TARGET_LOCAL_NED out.
+
+One worker thread does everything after a sample arrives (decode, check, Perceive, Explore, Judge,
+Execute, report); Zenoh callbacks only enqueue (see :mod:`companion.bus`). Per round in which the
+drone receives:
+
+1. **Perceive** the round's observation (seq 0): angles from FY00, identification of withheld
+   emitter numbers, own position fix (:mod:`companion.perceive`). Ambiguous labels: report
+   ``held_ambiguous`` and hold.
+2. **Explore** / **Judge**: ``probe`` mode runs :func:`companion.peje.adns_round`, visiting each
+   candidate (float32 target over MAVLink, then a ``probe`` get measured there, matched by track);
+   ``predict`` mode runs :func:`companion.adjust.predict_move` on the one observation.
+3. **Execute**: gate the target (finite, within ``max_offset_m`` of the start point), send it and
+   keep streaming it; report ``done`` with target, position and error estimates.
+
+As an emitter it reports ``emitting`` and stays put (its current target keeps streaming).
+Targets are only sent while the vehicle is armed in GUIDED; otherwise the status says why it
+waits. Bad input is dropped, counted (``counters`` in every status) and logged with the reason.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import queue
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from companion.adjust import predict_move, probe_problem
+from companion.bus import Bus, Inbound, ProbeFailed
+from companion.clock import Clock, SystemClock
+from companion.fc import FlightController
+from companion.logs import JsonLogger
+from companion.peje import SearchParams, adns_round, float32_quantize
+from companion.perceive import (
+    Ambiguous,
+    Labelled,
+    PerceptionError,
+    alpha_from_reply,
+    label,
+    locate_self,
+)
+from companion.round_logic import (
+    RefusedTarget,
+    Role,
+    RoundBook,
+    check_probe_reply,
+    check_target,
+    local_xy_of_ned,
+    role_in,
+)
+from protocol.errors import ProtocolError
+from protocol.geometry import Formation
+from protocol.messages import (
+    BearingObservation,
+    CompanionStatus,
+    ProbeRequest,
+    RoundAnnouncement,
+    decode,
+)
+
+COUNTERS = (
+    "malformed",
+    "duplicate",
+    "stale",
+    "foreign",
+    "early",
+    "queue_overflow",
+    "refused_targets",
+    "probe_failures",
+    "rounds_done",
+    "rounds_ambiguous",
+    "rounds_failed",
+    "rounds_not_ready",
+    "rounds_emitting",
+)
+
+
+@dataclass(frozen=True)
+class CompanionConfig:
+    uav: int
+    mavlink_url: str
+    zenoh_connect: tuple[str, ...]
+    run: str
+    explore: str | None = (
+        None  # None: follow the announcement; else rounds of the other mode are held
+    )
+    formation: Formation = field(default_factory=Formation)
+    search: SearchParams = field(default_factory=SearchParams)
+    max_offset_m: float = 40.0
+    altitude_m: float | None = None  # None: keep the altitude the vehicle has when it becomes ready
+    signing_key: bytes | None = None
+    zenoh_config: Path | None = None
+    probe_timeout_s: float = 2.0
+    status_period_s: float = 1.0
+    stream_rate_hz: float = 4.0
+    identify_method: str = "consistency"  # or "hierarchical" (the paper's)
+    deviation_m: float = 20.0  # assumed max deviation from the desired place (identification)
+    bearing_noise_std_rad: float = 0.0  # assumed per-bearing noise std (identification)
+
+    def __post_init__(self) -> None:
+        self.formation.check_id(self.uav)
+        if self.explore not in (None, "probe", "predict"):
+            raise ValueError(f"explore must be probe or predict, got {self.explore!r}")
+        if not (math.isfinite(self.max_offset_m) and self.max_offset_m > 0):
+            raise ValueError(f"max_offset_m must be finite and > 0, got {self.max_offset_m!r}")
+        if self.identify_method not in ("consistency", "hierarchical"):
+            raise ValueError(
+                f"identify_method must be consistency or hierarchical, got {self.identify_method!r}"
+            )
+        if self.altitude_m is not None and not (
+            math.isfinite(self.altitude_m) and self.altitude_m > 0
+        ):
+            raise ValueError(f"altitude_m must be finite and > 0, got {self.altitude_m!r}")
+
+
+class _Stop(Exception):
+    """The daemon is stopping (raised inside a round to abandon it)."""
+
+
+class Companion:
+    def __init__(
+        self, cfg: CompanionConfig, log: JsonLogger | None = None, clock: Clock | None = None
+    ) -> None:
+        self.cfg = cfg
+        self.log = log or JsonLogger(uav=cfg.uav, run=cfg.run)
+        self.clock = clock or SystemClock()
+        self.book = RoundBook(cfg.run, cfg.uav, cfg.formation.n_drones)
+        self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)
+        self.bus = Bus(cfg.run, cfg.uav, list(cfg.zenoh_connect), config_file=cfg.zenoh_config)
+        self.fc = FlightController(
+            cfg.mavlink_url, cfg.uav, signing_key=cfg.signing_key, stream_rate_hz=cfg.stream_rate_hz
+        )
+        self._stop = threading.Event()
+        self._worker: threading.Thread | None = None
+        self._seq = 0
+        self._status = CompanionStatus(uav=cfg.uav, round=-1, state="starting", seq=0)
+        self._last_status_s = -math.inf
+        self._ready = False
+        self._ready_state = ("waiting_vehicle", "starting")
+        self.current_local_xy: tuple[float, float] | None = None
+        self.down_m: float | None = None
+        self.last_error: str | None = None
+        self._identify_kw = {
+            "method": cfg.identify_method,
+            "deviation_m": cfg.deviation_m,
+            "noise_std_rad": cfg.bearing_noise_std_rad,
+        }
+
+    # ------------------------------------------------------------------ lifecycle
+    def start(self) -> None:
+        self.log.info(
+            "starting",
+            mavlink=self.cfg.mavlink_url,
+            zenoh=list(self.cfg.zenoh_connect),
+            explore=self.cfg.explore,
+            max_offset_m=self.cfg.max_offset_m,
+            signing=self.cfg.signing_key is not None,
+        )
+        self.bus.open()
+        self.fc.start()
+        self._publish(state="waiting_vehicle", detail="waiting for the vehicle's heartbeat")
+        self._worker = threading.Thread(target=self._loop, name="companion-worker", daemon=True)
+        self._worker.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    @property
+    def stopping(self) -> bool:
+        return self._stop.is_set()
+
+    def close(self, timeout_s: float = 1.2) -> None:
+        self._stop.set()
+        w = self._worker
+        if w is not None and w is not threading.current_thread():
+            w.join(timeout_s)
+        with contextlib.suppress(Exception):
+            self._publish(state="stopped", detail="stopping")
+        self.fc.close()
+        self.bus.close()
+        self.log.info("stopped", counters=self._all_counters())
+
+    # ------------------------------------------------------------------ status
+    def _all_counters(self) -> dict[str, int]:
+        c = dict(self.counters)
+        c["queue_overflow"] = self.bus.overflow
+        fc = self.fc.counters
+        for name in ("sent_setpoints", "rejected_targets", "reconnects", "bad_packets"):
+            if name in fc:
+                c[f"mavlink_{name}"] = int(fc[name])
+        return c
+
+    def _publish(self, **changes: Any) -> None:
+        self._seq += 1
+        base = self._status
+        fields: dict[str, Any] = {
+            "uav": self.cfg.uav,
+            "round": base.round,
+            "state": base.state,
+            "target_ned": self.fc.current_target,
+            "position_estimate_xy": base.position_estimate_xy,
+            "error_estimate_m": base.error_estimate_m,
+            "identification": base.identification,
+            "probes": base.probes,
+            "detail": base.detail,
+        }
+        fields.update(changes)
+        fields.update(
+            seq=self._seq,
+            counters=self._all_counters(),
+            last_error=self.last_error,
+            t_s=self.clock.wall(),
+        )
+        try:
+            self._status = CompanionStatus(**fields)
+        except ProtocolError as exc:  # e.g. an identification record too big: report without it
+            self.log.error("status_invalid", field=exc.field, error=str(exc))
+            fields["identification"] = {"error": f"not reportable: {exc.field}"[:200]}
+            fields["last_error"] = str(exc)[:500]
+            self._status = CompanionStatus(**fields)
+        self._last_status_s = self.clock.monotonic()
+        try:
+            self.bus.publish_status(self._status)
+        except Exception as exc:  # a closed session must not kill the worker
+            self.log.warning("status_not_published", error=str(exc))
+
+    def _report_round(self, ann: RoundAnnouncement, state: str, **changes: Any) -> None:
+        base = {
+            "probes": 0,
+            "identification": None,
+            "position_estimate_xy": None,
+            "error_estimate_m": None,
+            "detail": None,
+        }
+        base.update(changes)
+        self._publish(round=ann.round, state=state, **base)
+        self.log.info(
+            "round_report",
+            round=ann.round,
+            state=state,
+            target_ned=self._status.target_ned,
+            error_estimate_m=self._status.error_estimate_m,
+            detail=self._status.detail,
+        )
+
+    def _reject(self, counter: str, reason: str, **fields: Any) -> None:
+        self.counters[counter] = self.counters.get(counter, 0) + 1
+        if counter != "early":
+            self.last_error = f"{counter}: {reason}"[:500]
+        self.log.warning("dropped", counter=counter, reason=reason, **fields)
+
+    @property
+    def status(self) -> CompanionStatus:
+        return self._status
+
+    # ------------------------------------------------------------------ worker
+    def _loop(self) -> None:
+        while not self._stop.is_set():
+            try:
+                item: Inbound | None = self.bus.inbox.get(timeout=0.05)
+            except queue.Empty:
+                item = None
+            try:
+                self._tick()
+                if item is not None:
+                    self._handle(item)
+            except _Stop:
+                break
+            except Exception as exc:  # never let one sample kill the daemon
+                self.counters["rounds_failed"] += 1
+                self.last_error = f"internal: {type(exc).__name__}: {exc}"[:500]
+                self.log.error("internal_error", error=repr(exc))
+
+    def _tick(self) -> None:
+        r = self.fc.readiness()
+        key = (r.state, r.why)
+        if r.ready and not self._ready:
+            self._on_ready()
+        elif not r.ready and self._ready:
+            self._ready = False
+            self.fc.link.stop_target_stream()
+            self.log.warning("vehicle_not_ready", state=r.state, why=r.why)
+        if key != self._ready_state:
+            self._ready_state = key
+            state = r.state
+            if r.ready:
+                state = (
+                    "idle"
+                    if self._status.state in ("waiting_vehicle", "waiting_guided", "starting")
+                    else self._status.state
+                )
+            self.log.info(
+                "vehicle",
+                state=r.state,
+                why=r.why,
+                mode=getattr(r.vehicle, "mode", None),
+                armed=getattr(r.vehicle, "armed", None),
+            )
+            self._publish(state=state, detail=r.why)
+        elif self.clock.monotonic() - self._last_status_s >= self.cfg.status_period_s:
+            self._publish()
+
+    def _on_ready(self) -> None:
+        """Armed in GUIDED (again): the current point is where the vehicle is now."""
+        pos = self.fc.position_local()
+        if pos is None:
+            return
+        self._ready = True
+        self.fc.link.clear_target()
+        self.current_local_xy = pos[0]
+        self.down_m = -self.cfg.altitude_m if self.cfg.altitude_m is not None else pos[1]
+        self.fc.link.start_target_stream(self.cfg.stream_rate_hz)
+        self.log.info("vehicle_ready", current_local_xy=self.current_local_xy, down_m=self.down_m)
+
+    def _handle(self, item: Inbound) -> None:
+        n = self.cfg.formation.n_drones
+        if item.kind == "round":
+            try:
+                ann = decode(item.payload, RoundAnnouncement, n_drones=n)
+            except ProtocolError as exc:
+                self._reject("malformed", str(exc), key=item.key, field=exc.field)
+                return
+            v = self.book.on_announcement(ann)
+            if not v.accept:
+                self._reject(v.counter or "malformed", v.reason, key=item.key, round=ann.round)
+                return
+            self._on_announcement(ann)
+            early = self.book.take_early()
+            if early is not None:
+                self._on_observation(early)
+        elif item.kind == "bearings":
+            try:
+                obs = decode(item.payload, BearingObservation, n_drones=n)
+            except ProtocolError as exc:
+                self._reject("malformed", str(exc), key=item.key, field=exc.field)
+                return
+            self._on_observation(obs)
+
+    def _on_announcement(self, ann: RoundAnnouncement) -> None:
+        role = role_in(ann, self.cfg.uav)
+        self.log.info(
+            "round",
+            round=ann.round,
+            role=role.value,
+            emitters=ann.emitters,
+            explore=ann.explore,
+            k_outer=ann.k_outer,
+        )
+        if role is Role.EMITTER:
+            self.counters["rounds_emitting"] += 1
+            self._report_round(ann, "emitting", detail="emitter this round: holding position")
+        elif role is Role.RECEIVER:
+            self._publish(
+                round=ann.round,
+                state="busy" if self._ready else self._ready_state[0],
+                detail="waiting for the round's observation"
+                if self._ready
+                else self._ready_state[1],
+                probes=0,
+            )
+        else:
+            self._publish(
+                round=ann.round,
+                state="idle" if self._ready else self._ready_state[0],
+                detail="not part of this round",
+            )
+
+    def _on_observation(self, obs: BearingObservation) -> None:
+        v = self.book.on_observation(obs)
+        if not v.accept:
+            self._reject(v.counter or "malformed", v.reason, round=obs.round, seq=obs.seq)
+            return
+        ann = self.book.current
+        assert ann is not None and ann.round == obs.round
+        self._run_round(ann, obs)
+
+    # ------------------------------------------------------------------ one round
+    def _run_round(self, ann: RoundAnnouncement, obs: BearingObservation) -> None:
+        cfg = self.cfg
+        self._tick()
+        if not self._ready or self.current_local_xy is None or self.down_m is None:
+            self.counters["rounds_not_ready"] += 1
+            state, why = self._ready_state
+            self._publish(round=ann.round, state=state, detail=f"round {ann.round} skipped: {why}")
+            self.log.warning("round_skipped", round=ann.round, state=state, why=why)
+            return
+        if cfg.explore is not None and ann.explore != cfg.explore:
+            self.counters["rounds_failed"] += 1
+            self._report_round(
+                ann,
+                "held_error",
+                detail=f"round explores by {ann.explore}, this companion by {cfg.explore}",
+            )
+            return
+        t0 = self.clock.monotonic()
+        try:
+            lab = label(obs, ann, cfg.uav, cfg.formation, **self._identify_kw)
+        except Ambiguous as exc:
+            self.counters["rounds_ambiguous"] += 1
+            self.log.warning("round_ambiguous", round=ann.round, why=exc.why)
+            self._report_round(
+                ann,
+                "held_ambiguous",
+                identification={"ambiguous": True, **exc.details},
+                detail=exc.why[:500],
+            )
+            return
+        except PerceptionError as exc:
+            self.counters["rounds_failed"] += 1
+            self.last_error = f"perceive: {exc}"[:500]
+            self.log.error("round_failed", round=ann.round, error=str(exc))
+            self._report_round(ann, "held_error", detail=str(exc)[:500])
+            return
+        start = self.current_local_xy
+        probes = 0
+        pos = err = None
+        try:
+            if ann.explore == "predict":
+                move = predict_move(start, lab.alpha_rad, lab.emitters, cfg.uav, cfg.formation)
+                target = move.target_local_xy
+            else:
+                move = None
+                pos, err, _ = locate_self(lab.bearings_by_emitter, cfg.formation, cfg.uav)
+                self._publish(
+                    round=ann.round,
+                    state="busy",
+                    detail="probing",
+                    probes=0,
+                    identification=lab.identification,
+                    position_estimate_xy=pos,
+                    error_estimate_m=err,
+                )
+                target, probes = self._probe_round(ann, lab, start)
+            check_target(target, self.down_m, cfg.max_offset_m)
+        except RefusedTarget as exc:
+            self.counters["refused_targets"] += 1
+            self.last_error = str(exc)[:500]
+            self.log.error("target_refused", round=ann.round, target=exc.target, why=exc.why)
+            self._hold(start)
+            self._report_round(
+                ann,
+                "held_refused",
+                detail=str(exc)[:500],
+                probes=probes,
+                identification=lab.identification,
+                position_estimate_xy=pos,
+                error_estimate_m=err,
+            )
+            return
+        except _Stop:
+            raise
+        except (ProbeFailed, PerceptionError, ProtocolError, ValueError) as exc:
+            self.counters["rounds_failed"] += 1
+            self.last_error = f"{type(exc).__name__}: {exc}"[:500]
+            self.log.error("round_failed", round=ann.round, error=str(exc))
+            self._hold(start)
+            self._report_round(
+                ann,
+                "held_error",
+                detail=str(exc)[:500],
+                probes=probes,
+                identification=lab.identification,
+            )
+            return
+        sent = self.fc.send_target(target, self.down_m)
+        elapsed_ms = round(1e3 * (self.clock.monotonic() - t0), 3)
+        self.current_local_xy = local_xy_of_ned(sent)
+        self.counters["rounds_done"] += 1
+        if move is not None:  # predict: the position fix goes into the status after the send
+            pos, err, _ = locate_self(lab.bearings_by_emitter, cfg.formation, cfg.uav)
+            if pos is None:
+                pos, err = move.position_estimate_xy, move.error_estimate_m
+        self.log.info(
+            "target_sent", round=ann.round, target_ned=sent, probes=probes, elapsed_ms=elapsed_ms
+        )
+        self._report_round(
+            ann,
+            "done",
+            probes=probes,
+            identification=lab.identification,
+            position_estimate_xy=pos,
+            error_estimate_m=err,
+        )
+
+    def _hold(self, local_xy: tuple[float, float]) -> None:
+        """Go back to (or stay at) the round's start point, if it passes the gate."""
+        if self.fc.current_target is None or self.down_m is None:
+            return
+        with contextlib.suppress(RefusedTarget, ValueError):
+            check_target(local_xy, self.down_m, self.cfg.max_offset_m)
+            self.fc.send_target(local_xy, self.down_m)
+
+    def _probe_round(
+        self, ann: RoundAnnouncement, p: Labelled, start: tuple[float, float]
+    ) -> tuple[tuple[float, float], int]:
+        cfg = self.cfg
+        assert self.down_m is not None
+        down = self.down_m
+        des, w = probe_problem(cfg.uav, p.emitters, cfg.formation)
+        seq = 0
+
+        def measure(cand: np.ndarray) -> np.ndarray:
+            nonlocal seq
+            out = np.empty((cand.shape[0], cand.shape[1], len(p.emitters)))
+            for m in range(cand.shape[1]):
+                if self._stop.is_set():
+                    raise _Stop()
+                if not self.fc.readiness().ready:
+                    raise ProbeFailed("vehicle left armed GUIDED during the probes")
+                local = (float(cand[0, m, 0]), float(cand[0, m, 1]))
+                check_target(local, down, cfg.max_offset_m)
+                sent = self.fc.send_target(local, down)
+                seq += 1
+                req = ProbeRequest(receiver=cfg.uav, round=ann.round, seq=seq, target_ned=sent)
+                try:
+                    raw = self.bus.probe(req, cfg.probe_timeout_s)
+                    reply = decode(raw, BearingObservation, n_drones=cfg.formation.n_drones)
+                except (ProbeFailed, ProtocolError) as exc:
+                    self.counters["probe_failures"] += 1
+                    raise ProbeFailed(f"probe {seq}: {exc}") from exc
+                v = check_probe_reply(reply, req)
+                if not v.accept:
+                    self.counters["probe_failures"] += 1
+                    raise ProbeFailed(f"probe {seq}: {v.reason}")
+                out[0, m] = alpha_from_reply(reply, p.labels, p.emitters)
+            return out
+
+        center, probes = adns_round(
+            np.asarray([start], dtype=float),
+            measure,
+            des,
+            w,
+            ann.k_outer,
+            cfg.search,
+            quantize=float32_quantize,
+        )
+        return (float(center[0, 0]), float(center[0, 1])), probes

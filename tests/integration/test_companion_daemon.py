@@ -1,0 +1,162 @@
+"""The companion daemon as a real child process: real Zenoh router, real MAVLink TCP vehicle."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import numpy as np
+import pytest
+import zenoh
+
+from companion.adjust import predict_move
+from companion.perceive import perceive
+from protocol import keys
+from protocol.geometry import PAPER_FORMATION
+from protocol.messages import (
+    Bearing,
+    BearingObservation,
+    CompanionStatus,
+    RoundAnnouncement,
+    decode,
+    encode,
+)
+from simhost.sensor import SensorModel
+from simhost.vehicles import SimVehicle, VehicleServer
+from tests.support.ports import free_port
+
+pytestmark = pytest.mark.integration
+
+RUN = "itest"
+UAV = 3
+ALT_M = 10.0
+F = PAPER_FORMATION
+
+
+@pytest.fixture
+def vehicle() -> Iterator[tuple[SimVehicle, VehicleServer]]:
+    origin = F.desired_xy(UAV) + np.array([3.0, -2.0])
+    v = SimVehicle(UAV, origin, altitude_m=ALT_M)
+    v.set_mode(4)  # GUIDED
+    v.arm()
+    srv = VehicleServer(v, free_port())
+    srv.start()
+    try:
+        yield v, srv
+    finally:
+        srv.close()
+
+
+class Watcher:
+    """Test side of the bus: publishes rounds/observations, collects the companion's status."""
+
+    def __init__(self, session: zenoh.Session, uav: int = UAV) -> None:
+        self.session = session
+        self.statuses: list[CompanionStatus] = []
+        self.lock = threading.Lock()
+        self.alive = threading.Event()
+        self.subs = [
+            session.declare_subscriber(keys.status_key(RUN, uav), self._on_status),
+            session.liveliness().declare_subscriber(
+                keys.alive_key(RUN, uav), lambda s: self.alive.set(), history=True
+            ),
+        ]
+        self.round_pub = session.declare_publisher(keys.round_key(RUN))
+        self.obs_pub = session.declare_publisher(keys.bearings_key(RUN, uav))
+
+    def _on_status(self, sample: zenoh.Sample) -> None:
+        with self.lock:
+            self.statuses.append(decode(sample.payload.to_bytes(), CompanionStatus))
+
+    def last(self) -> CompanionStatus | None:
+        with self.lock:
+            return self.statuses[-1] if self.statuses else None
+
+    def wait_status(self, pred: Callable[[CompanionStatus], bool], timeout_s: float = 10.0):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            with self.lock:
+                for s in reversed(self.statuses):
+                    if pred(s):
+                        return s
+            time.sleep(0.01)
+        raise AssertionError(f"no matching status within {timeout_s} s; last {self.last()}")
+
+    def ready(self, timeout_s: float = 15.0) -> None:
+        assert self.alive.wait(timeout_s), "no liveliness token from the companion"
+        for pub in (self.round_pub, self.obs_pub):
+            deadline = time.monotonic() + timeout_s
+            while not pub.matching_status.matching and time.monotonic() < deadline:
+                time.sleep(0.01)
+        self.wait_status(lambda s: s.state == "idle", timeout_s)
+
+
+def observation(
+    vehicle: SimVehicle, ann: RoundAnnouncement, hide: bool = False
+) -> BearingObservation:
+    model = SensorModel(seed=7, hide_emitter_ids=hide)
+    tracks = model.tracks(ann.round, ann.emitters)
+    em = {k: F.desired_xy(k) for k in ann.emitters}
+    readings = model.observe(UAV, vehicle.position_xy, em, tracks)
+    return BearingObservation(
+        UAV, ann.round, 0, 1.0, tuple(Bearing(r.track, r.emitter, r.bearing_rad) for r in readings)
+    )
+
+
+def companion_args(srv: VehicleServer, router: str, *extra: str) -> tuple[str, ...]:
+    return (
+        "--uav",
+        str(UAV),
+        "--mavlink",
+        f"tcp:127.0.0.1:{srv.port}",
+        "--zenoh-connect",
+        router,
+        "--run",
+        RUN,
+        "--log-level",
+        "debug",
+        *extra,
+    )
+
+
+def expected_predict_target(v: SimVehicle, ann: RoundAnnouncement, obs: BearingObservation) -> Any:
+    p = perceive(obs, ann, UAV, F)
+    cur = v.position_local_xy
+    move = predict_move((float(cur[0]), float(cur[1])), p.alpha_rad, p.emitters, UAV, F)
+    return (move.target_local_xy[1], move.target_local_xy[0], -ALT_M), p
+
+
+@pytest.mark.parametrize("hide", [False, True], ids=["ids-given", "ids-withheld"])
+def test_predict_round_sends_the_pure_core_target(
+    vehicle, zenoh_router, zenoh_client, companion_process, hide: bool
+) -> None:
+    v, srv = vehicle
+    w = Watcher(zenoh_client())
+    cp = companion_process(*companion_args(srv, zenoh_router, "--explore", "predict"))
+    w.ready()
+    for r, emitters in enumerate([(0, 1, 5), (0, 1, 4, 7), (0, 1, 6)]):
+        ann = RoundAnnouncement(RUN, r, emitters, (2, 3), "predict", r, 5.0)
+        true_xy = v.position_xy.copy()
+        obs = observation(v, ann, hide)
+        want, p = expected_predict_target(v, ann, obs)
+        w.round_pub.put(encode(ann))
+        w.obs_pub.put(encode(obs))
+        st = w.wait_status(lambda s, r=r: s.round == r and s.state == "done")
+        assert v.wait_for_target(want, 5.0), (v.target_ned, want)
+        got = np.array(v.target_ned)
+        assert np.all(got == np.asarray(want, dtype=np.float32).astype(float))
+        assert st.target_ned == tuple(float(x) for x in got)
+        assert st.error_estimate_m is not None
+        assert st.position_estimate_xy is not None
+        assert np.hypot(*(np.array(st.position_estimate_xy) - true_xy)) < 1e-6
+        assert st.identification is not None
+        assert st.identification["method"] == ("consistency" if hide else "given")
+        labels = {int(t): e for t, e in st.identification["labels"].items()}
+        assert sorted(labels.values()) == sorted(emitters)
+        assert labels == p.labels
+    # the true error shrinks: the vehicle converged towards its desired place
+    err = np.hypot(*(v.position_xy - F.desired_xy(UAV)))
+    assert err < 0.1, err
+    assert cp.stop() == 0
