@@ -35,6 +35,8 @@ from simhost.report import max_distance_m
 from simhost.sensor import RoundTracks
 from simhost.sensor_service import SensorService
 
+NOT_READY_STATES = frozenset({"starting", "waiting_vehicle", "waiting_guided", "stopped"})
+
 
 class ConductorError(RuntimeError):
     """The mission cannot proceed (a vehicle refused a command, companions never came up)."""
@@ -233,6 +235,26 @@ class Conductor:
                     break
                 self._cond.wait(min(left, 0.1))
             return sorted(want - self.alive)
+
+    def wait_companions_ready(self, ids: Iterable[int], timeout_s: float) -> dict[int, str]:
+        """Wait until every companion in ``ids`` reports a ready state (its vehicle link is up:
+        not ``starting`` / ``waiting_vehicle`` / ``waiting_guided``).
+
+        Returns ``{uav: last state}`` of those not ready at the timeout (empty when all are).
+        """
+        want = set(ids)
+        deadline = self._clock() + timeout_s
+        with self._cond:
+            while True:
+                pending = {
+                    k: (self.latest[k].state if k in self.latest else "no status")
+                    for k in want
+                    if k not in self.latest or self.latest[k].state in NOT_READY_STATES
+                }
+                left = deadline - self._clock()
+                if not pending or left <= 0:
+                    return dict(sorted(pending.items()))
+                self._cond.wait(min(left, 0.1))
 
     def wait_round_publisher(self, timeout_s: float) -> bool:
         deadline = self._clock() + timeout_s

@@ -29,6 +29,7 @@ from simhost.sensor import KNOWN_EMITTERS, SensorModel
 
 DEFAULT_ZENOH_PORT = 7447
 DEFAULT_BASE_PORT = 5760
+SWITCH_INTERVAL_S = 0.0005
 
 
 class MissionError(RuntimeError):
@@ -150,8 +151,15 @@ def companion_command(
     mavlink_url: str,
     zenoh_connect: str,
     signing_key_file: str | None,
+    search: dict[str, Any] | None = None,
+    formation: Formation = PAPER_FORMATION,
     extra: Sequence[str] = (),
 ) -> list[str]:
+    """The ``emcon-companion`` command line of drone ``k`` (run as ``python -m companion.cli``).
+
+    ``search`` (a :class:`companion.peje.SearchParams` as a dict) makes the companion search the
+    way the planner simulated it.
+    """
     cmd = [
         sys.executable,
         "-m",
@@ -164,9 +172,23 @@ def companion_command(
         mavlink_url,
         "--zenoh-connect",
         zenoh_connect,
+        "--formation-radius-m",
+        repr(float(formation.radius_m)),
+        "--n-circle",
+        str(formation.n_circle),
     ]
+    if search:
+        for flag, name in (
+            ("--grid-w", "w"),
+            ("--grid-h", "h"),
+            ("--step0-m", "step0_m"),
+            ("--n-inter", "n_inter"),
+            ("--eta-inter", "eta_inter"),
+            ("--eta-outer", "eta_outer"),
+        ):
+            cmd += [flag, repr(search[name])]
     if signing_key_file:
-        cmd += ["--signing-key-file", signing_key_file]
+        cmd += ["--signing-key", signing_key_file]
     return cmd + list(extra)
 
 
@@ -210,12 +232,23 @@ def run_mission(
     cfg: MissionConfig, progress: Callable[[str], None] | None = None
 ) -> dict[str, Any]:
     """Run one live mission; returns the report dict (also written to ``cfg.out_dir``)."""
+    say = progress or (lambda line: None)
+    t_start = time.monotonic()
+    # Probe mode is a chain of thread hand-offs (Zenoh callback -> probe worker -> vehicle I/O);
+    # the default 5 ms GIL switch interval would add up to 5 ms to each of thousands of probes.
+    switch_interval = sys.getswitchinterval()
+    sys.setswitchinterval(min(switch_interval, SWITCH_INTERVAL_S))
+    try:
+        return _run_mission(cfg, say, t_start)
+    finally:
+        sys.setswitchinterval(switch_interval)
+
+
+def _run_mission(cfg: MissionConfig, say: Callable[[str], None], t_start: float) -> dict[str, Any]:
     from protocol.mavlink import TlogWriter, load_signing_key
     from simhost.sensor_service import SensorService
     from simhost.vehicles import Fleet
 
-    say = progress or (lambda line: None)
-    t_start = time.monotonic()
     out = Path(cfg.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {}
@@ -292,6 +325,8 @@ def run_mission(
                     mavlink_url=f"tcp:127.0.0.1:{cfg.base_port + 10 * k}",
                     zenoh_connect=zenoh_endpoint,
                     signing_key_file=signing_key_file,
+                    search=plan.info["search_params"],
+                    formation=cfg.formation,
                     extra=cfg.companion_args,
                 )
                 children.append(
@@ -318,6 +353,9 @@ def run_mission(
                 f"companions {missing} not alive after {cfg.companion_timeout_s} s "
                 f"(exited children: {len(dead)}; see {out}/companion-K.log)"
             )
+        not_ready = conductor.wait_companions_ready(range(n), cfg.companion_timeout_s)
+        if not_ready:
+            raise MissionError(f"companions not ready (uav: last state): {not_ready}")
         unmatched = sensor.wait_subscribers(range(2, n), cfg.companion_timeout_s)
         if unmatched or not conductor.wait_round_publisher(cfg.companion_timeout_s):
             raise MissionError(f"no bearings subscriber for {unmatched} / round subscriber")
