@@ -679,6 +679,7 @@ class VehicleServer:
             self.clients_served += 1
             self.vehicle.count("clients_accepted")
             self._loop.register(sock, selectors.EVENT_READ, lambda m, c=cid: self._on_client(c, m))
+            self._emit(mav.MSG_ID_HEARTBEAT, broadcast=False, cid=cid)  # be seen at once
 
     def _on_client(self, cid: int, mask: int) -> None:
         client = self._clients.get(cid)

@@ -175,8 +175,8 @@ def test_inspect_live_tcp_link() -> None:
     finally:
         fleet.close()
     assert res.returncode == 0, res.stderr
-    assert re.search(r"^2\s+1\s+HEARTBEAT\s+[12]\s", res.stdout, flags=re.M), res.stdout
+    assert re.search(r"^2\s+1\s+HEARTBEAT\s+[1-3]\s", res.stdout, flags=re.M), res.stdout
     assert re.search(r"^2\s+1\s+LOCAL_POSITION_NED\s+\d+", res.stdout, flags=re.M)
     assert follow.returncode == 0, follow.stderr
     hb_lines = [ln for ln in follow.stdout.splitlines() if " HEARTBEAT " in ln]
-    assert 1 <= len(hb_lines) <= 2 and all("  1/1" in ln for ln in hb_lines)
+    assert 1 <= len(hb_lines) <= 3 and all("  1/1" in ln for ln in hb_lines)
