@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 import zenoh
 
-from companion.adjust import predict_move
+from companion.adjust import predict_move, probe_problem
+from companion.peje import SearchParams, adns_round, angle_emitters, float32_quantize, measure_alpha
 from companion.perceive import perceive
 from protocol import keys
 from protocol.geometry import PAPER_FORMATION
@@ -19,6 +20,7 @@ from protocol.messages import (
     Bearing,
     BearingObservation,
     CompanionStatus,
+    ProbeRequest,
     RoundAnnouncement,
     decode,
     encode,
@@ -160,3 +162,67 @@ def test_predict_round_sends_the_pure_core_target(
     err = np.hypot(*(v.position_xy - F.desired_xy(UAV)))
     assert err < 0.1, err
     assert cp.stop() == 0
+
+
+class ProbeResponder:
+    """A real Zenoh queryable measuring at the vehicle's true position once it holds the target."""
+
+    def __init__(self, session: zenoh.Session, v: SimVehicle, ann: RoundAnnouncement, hide: bool):
+        self.v = v
+        self.ann = ann
+        self.model = SensorModel(seed=7, hide_emitter_ids=hide)
+        self.tracks = self.model.tracks(ann.round, ann.emitters)
+        self.requests: list[ProbeRequest] = []
+        self.q = session.declare_queryable(keys.probe_key(RUN, UAV), self._on_query)
+
+    def _on_query(self, query: zenoh.Query) -> None:
+        req = decode(query.payload.to_bytes(), ProbeRequest)
+        self.requests.append(req)
+        assert self.v.wait_for_target(req.target_ned, 2.0)
+        em = {k: F.desired_xy(k) for k in self.ann.emitters}
+        readings = self.model.observe(UAV, self.v.position_xy, em, self.tracks, seq=req.seq)
+        reply = BearingObservation(
+            UAV,
+            req.round,
+            req.seq,
+            2.0,
+            tuple(Bearing(r.track, r.emitter, r.bearing_rad) for r in readings),
+        )
+        query.reply(query.key_expr, encode(reply))
+
+
+SMALL_SEARCH = ("--grid-w", "2", "--grid-h", "2", "--n-inter", "3", "--step0-m", "4")
+
+
+@pytest.mark.parametrize("hide", [False, True], ids=["ids-given", "ids-withheld"])
+def test_probe_round_visits_candidates_and_matches_the_planner(
+    vehicle, zenoh_router, zenoh_client, companion_process, hide: bool
+) -> None:
+    v, srv = vehicle
+    session = zenoh_client()
+    w = Watcher(session)
+    companion_process(*companion_args(srv, zenoh_router, "--explore", "probe", *SMALL_SEARCH))
+    w.ready()
+    params = SearchParams(w=2, h=2, n_inter=3, step0_m=4.0)
+    for r, emitters in enumerate([(0, 1, 5), (0, 1, 4, 7)]):
+        ann = RoundAnnouncement(RUN, r, emitters, (3,), "probe", r, 10.0)
+        responder = ProbeResponder(session, v, ann, hide)
+        # the planner's answer: same functions, exact geometry, float32 targets
+        start = v.position_local_xy.copy()
+        emit = angle_emitters(ann.emitters, F)
+        des, wts = probe_problem(UAV, emit, F)
+        em_xy = np.array([F.desired_xy(k) for k in emit])
+
+        def measure(c: np.ndarray, em_xy: np.ndarray = em_xy) -> np.ndarray:
+            return measure_alpha(c + v.origin_xy, F.desired_xy(0), em_xy[None, None])
+
+        want, n_probes = adns_round(start[None], measure, des, wts, r, params, float32_quantize)
+        w.round_pub.put(encode(ann))
+        w.obs_pub.put(encode(observation(v, ann, hide)))
+        st = w.wait_status(lambda s, r=r: s.round == r and s.state == "done", 20.0)
+        responder.q.undeclare()
+        assert st.probes == n_probes == len(responder.requests) == 9 * 3
+        assert [q.seq for q in responder.requests] == list(range(1, n_probes + 1))
+        target = (float(want[0, 1]), float(want[0, 0]), -ALT_M)
+        assert st.target_ned == target
+        assert v.wait_for_target(target, 2.0)
