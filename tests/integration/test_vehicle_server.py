@@ -386,3 +386,20 @@ def test_wait_for_target_times_out_and_wakes_waiters(fleet: Fleet) -> None:
     assert v.apply_target(1, 0x0DF8, (2.0, 2.0, -1.0)) == "setpoints_applied"
     t.join(2.0)
     assert result == [True]
+
+
+def test_udp_link_listens_to_the_ground_station_view() -> None:
+    port = free_port()
+    f = Fleet([(0.0, 0.0), (50.0, 0.0)], base_port=free_base_port(2), gcs_udp=("127.0.0.1", port))
+    f.start()
+    try:
+        with mav.MavlinkLink(f"udp:127.0.0.1:{port}", source_system=254, source_component=190,
+                             is_gcs=True, target_system=2, heartbeat_rate_hz=0.0,
+                             request_streams=False) as link:  # fmt: skip
+            st = link.wait_vehicle(3.0)
+            assert (st.sysid, st.vehicle_type, st.autopilot) == (2, 2, 3)
+            # FY00's heartbeats arrive on the same port and are set aside
+            assert wait_for(lambda: link.counters.get("foreign_heartbeats", 0) >= 1, 2.5)
+            assert link.state is not None and link.state.sysid == 2
+    finally:
+        f.close()
