@@ -12,6 +12,7 @@ Exit codes: 0 stopped by signal, 2 bad arguments, 1 start-up failure.
 from __future__ import annotations
 
 import argparse
+import gc
 import signal
 import sys
 import threading
@@ -145,6 +146,10 @@ def main(argv: list[str] | None = None) -> int:
     companion = Companion(cfg, log)
     try:
         companion.start()
+        # Start-up objects (numpy, scipy, zenoh, pymavlink) never die: keep them out of the
+        # cyclic GC so a full collection cannot stall a round for milliseconds.
+        gc.collect()
+        gc.freeze()
     except Exception as exc:
         log.error("start_failed", error=repr(exc))
         companion.close()
