@@ -74,7 +74,12 @@ class BatchFix:
 
 
 def _predicted(p: FloatArray, ref: FloatArray, em: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Model angles (B, m) and Jacobian (B, m, 2) at points p (B, 2)."""
+    """Model angles (B, m) and Jacobian (B, m, 2) at points p (B, 2) (inf/NaN at an emitter)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return _predicted_raw(p, ref, em)
+
+
+def _predicted_raw(p: FloatArray, ref: FloatArray, em: FloatArray) -> tuple[FloatArray, FloatArray]:
     d = em - p[:, None, :]
     d0 = ref - p
     phi = np.arctan2(d[..., 1], d[..., 0])
