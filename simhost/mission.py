@@ -29,7 +29,6 @@ from simhost.sensor import KNOWN_EMITTERS, SensorModel
 
 DEFAULT_ZENOH_PORT = 7447
 DEFAULT_BASE_PORT = 5760
-SWITCH_INTERVAL_S = 0.0005
 
 
 class MissionError(RuntimeError):
@@ -234,14 +233,7 @@ def run_mission(
     """Run one live mission; returns the report dict (also written to ``cfg.out_dir``)."""
     say = progress or (lambda line: None)
     t_start = time.monotonic()
-    # Probe mode is a chain of thread hand-offs (Zenoh callback -> probe worker -> vehicle I/O);
-    # the default 5 ms GIL switch interval would add up to 5 ms to each of thousands of probes.
-    switch_interval = sys.getswitchinterval()
-    sys.setswitchinterval(min(switch_interval, SWITCH_INTERVAL_S))
-    try:
-        return _run_mission(cfg, say, t_start)
-    finally:
-        sys.setswitchinterval(switch_interval)
+    return _run_mission(cfg, say, t_start)
 
 
 def _run_mission(cfg: MissionConfig, say: Callable[[str], None], t_start: float) -> dict[str, Any]:

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from protocol.geometry import TWO_PI, direction_rad, wrap_2pi
+from protocol.geometry import TWO_PI, wrap_2pi
 
 KNOWN_EMITTERS: tuple[int, ...] = (0, 1)
 """Emitters whose numbers the sensor always gives (the paper's bias-free FY00 and FY01)."""
@@ -127,20 +127,27 @@ class SensorModel:
             raise SensorError(f"receiver {receiver} position must be 2 finite numbers, got {p!r}")
         rng = np.random.default_rng([self.seed, int(tracks.round), int(receiver), int(seq)])
         offset_rad = float(rng.uniform(0.0, TWO_PI)) if self.random_heading else 0.0
+        px, py = float(p[0]), float(p[1])
         readings: list[Reading] = []
         for track, emitter in enumerate(tracks.emitters_by_track):
             if emitter not in emitter_xy:
                 raise SensorError(f"round {tracks.round}: no position for emitter {emitter}")
-            q = np.asarray(emitter_xy[emitter], dtype=float)
-            if q.shape != (2,) or not np.all(np.isfinite(q)):
-                raise SensorError(f"emitter {emitter} position must be 2 finite numbers, got {q!r}")
-            if np.array_equal(p, q):
+            q = emitter_xy[emitter]
+            qx, qy = float(q[0]), float(q[1])
+            if not (math.isfinite(qx) and math.isfinite(qy)):
+                raise SensorError(f"emitter {emitter} position must be finite, got {q!r}")
+            if qx == px and qy == py:
                 raise SensorError(f"receiver {receiver} and emitter {emitter} coincide at {p}")
             noise = float(rng.normal(0.0, self.noise_std_rad)) if self.noise_std_rad > 0 else 0.0
             missed = self.miss_probability > 0 and float(rng.random()) < self.miss_probability
             if missed:
                 continue
-            bearing = float(wrap_2pi(float(direction_rad(p, q)) - offset_rad + noise))
+            # direction_rad(p, q) (atan2 of the line p->q), minus the unknown heading, plus noise
+            bearing = math.fmod(math.atan2(qy - py, qx - px) - offset_rad + noise, TWO_PI)
+            if bearing < 0.0:
+                bearing += TWO_PI
+            if bearing >= TWO_PI:
+                bearing = 0.0
             shown = (
                 emitter if (not self.hide_emitter_ids or emitter in self.known_emitters) else None
             )
