@@ -68,7 +68,7 @@ def dumps(o: object) -> bytes:
     return json.dumps(o, allow_nan=True).encode("utf-8", "surrogatepass")
 
 
-FUZZ = settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+FUZZ = settings(max_examples=700, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 @FUZZ

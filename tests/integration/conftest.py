@@ -5,6 +5,8 @@
 * ``zenoh_client``: a factory ``zenoh_client(endpoint=None) -> zenoh.Session`` opening client
   sessions (default: the ``zenoh_router`` endpoint); every session is closed in teardown.
 * ``wait_until(predicate, timeout_s)``: poll helper returning the predicate's last value.
+* ``companion_process(*args)``: start ``python -m companion.cli *args`` as a child process
+  (stderr JSON lines in a file: ``.events()``), stopped with SIGTERM (then kill) in teardown.
 
 Child processes (daemons) connect to the router endpoint with ``--zenoh-connect``.
 """
