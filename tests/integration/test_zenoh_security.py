@@ -238,8 +238,13 @@ def test_liveliness_tokens_only_for_own_key(mission: Mission) -> None:
     own = mission.uav[3].liveliness().declare_token(keys.alive_key(RUN, 3))
     try:
         assert alive.wait_for(keys.alive_key(RUN, 3))
-        got = mission.simhost.liveliness().get(keys.alive_selector(RUN), timeout=1.0)
-        assert [str(r.ok.key_expr) for r in got if r.ok is not None] == [keys.alive_key(RUN, 3)]
+
+        def tokens() -> list[str]:
+            got = mission.simhost.liveliness().get(keys.alive_selector(RUN), timeout=1.0)
+            return [str(r.ok.key_expr) for r in got if r.ok is not None]
+
+        # a get right after the subscriber's PUT can miss the token (6/150 tries): retry
+        assert _wait(tokens) == [keys.alive_key(RUN, 3)]
     finally:
         forged.undeclare()
         own.undeclare()
