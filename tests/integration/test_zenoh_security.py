@@ -233,7 +233,12 @@ def test_companion_cannot_query_another_drones_probe(mission: Mission) -> None:
 
 def test_liveliness_tokens_only_for_own_key(mission: Mission) -> None:
     alive = Inbox()
-    mission.keep(mission.simhost.liveliness().declare_subscriber(keys.alive_selector(RUN), alive))
+    # history=True: without it a token reaching the router before this subscriber is never seen
+    mission.keep(
+        mission.simhost.liveliness().declare_subscriber(
+            keys.alive_selector(RUN), alive, history=True
+        )
+    )
     forged = mission.uav[3].liveliness().declare_token(keys.alive_key(RUN, 4))
     own = mission.uav[3].liveliness().declare_token(keys.alive_key(RUN, 3))
     try:
