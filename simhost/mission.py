@@ -62,6 +62,7 @@ class MissionConfig:
     companion_timeout_s: float = 30.0
     companion_args: tuple[str, ...] = ()
     gcs_udp: str | None = None
+    vehicle_host: str = "127.0.0.1"
     plan_generations: int | None = None
     plan_population: int | None = None
     formation: Formation = field(default=PAPER_FORMATION)
@@ -285,6 +286,7 @@ def _run_mission(cfg: MissionConfig, say: Callable[[str], None], t_start: float)
             signing_key=signing_key,
             tlog=tlog,
             gcs_udp=_parse_udp(cfg.gcs_udp),
+            host=cfg.vehicle_host,
         )
         fleet.start()
         vehicles = {v.drone_id: v for v in fleet.vehicles}

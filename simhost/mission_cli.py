@@ -61,6 +61,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="extra argument for every companion (repeatable; use --companion-arg=--flag)",
     )
     p.add_argument("--gcs-udp", metavar="HOST:PORT", help="stream to a ground station (UDP)")
+    p.add_argument(
+        "--vehicle-host",
+        default="127.0.0.1",
+        help="address the vehicles' MAVLink TCP servers listen on (0.0.0.0: every interface)",
+    )
     p.add_argument("--generations", type=int, help="planner generations (GA)")
     p.add_argument("--population", type=int, help="planner population (GA)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -91,6 +96,7 @@ def config_from_args(args: argparse.Namespace) -> MissionConfig:
         companion_timeout_s=args.companion_timeout_s,
         companion_args=tuple(args.companion_arg),
         gcs_udp=args.gcs_udp,
+        vehicle_host=args.vehicle_host,
         plan_generations=args.generations,
         plan_population=args.population,
     )
