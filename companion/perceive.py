@@ -123,10 +123,16 @@ def identify_tracks(
     method: str = "consistency",
     deviation_m: float = DEFAULT_DEVIATION_M,
     noise_std_rad: float = 0.0,
+    hidden: bool = False,
 ) -> tuple[dict[int, int], dict[str, Any]]:
     """Label the ``unknown`` tracks (track -> bearing) with the localization package, checked
     against the ``announced`` emitters. Returns ``(track -> emitter, record)`` or raises
-    :class:`Ambiguous`."""
+    :class:`Ambiguous`.
+
+    With ``hidden=True`` the announcement names only FY00 and FY01 (``--hide-emitter-ids``), so
+    every circle drone but the receiver and the named ones may carry an unknown track: the labels
+    come from the angles alone.
+    """
     if not unknown:
         return {}, {"method": "given"}
     fn = identify_by_consistency if method == "consistency" else identify_hierarchical
@@ -145,7 +151,7 @@ def identify_tracks(
     record = ident.to_dict()
     record.pop("receiver", None)
     record["candidates"] = record["candidates"][:8]
-    allowed = set(announced) - set(named)
+    allowed = (set(formation.circle_ids) - {uav} if hidden else set(announced)) - set(named)
     want = set(unknown)
     if ident.status == "identified":
         labels = dict(ident.labels)
@@ -185,7 +191,6 @@ def label(
     Raises :class:`PerceptionError` when the observation does not fit the announcement (an
     emitter missing, an extra or foreign one) and :class:`Ambiguous` when labels cannot be told.
     """
-    emitters = angle_emitters(ann.emitters, formation)
     named: dict[int, float] = {}
     unknown: dict[int, float] = {}
     labels: dict[int, int] = {}
@@ -200,9 +205,11 @@ def label(
     for k in (0, 1):
         if k not in named:
             raise PerceptionError(f"FY0{k} is missing or unnamed in the observation")
-    if len(obs.bearings) != len(ann.emitters):
+    n_expected = len(ann.emitters) + ann.hidden_emitters
+    if len(obs.bearings) != n_expected:
         raise PerceptionError(
-            f"{len(obs.bearings)} bearings for the {len(ann.emitters)} emitters {ann.emitters}"
+            f"{len(obs.bearings)} bearings for the {n_expected} emitters of round {ann.round} "
+            f"(named {ann.emitters}, withheld {ann.hidden_emitters})"
         )
     found, record = identify_tracks(
         named,
@@ -213,8 +220,10 @@ def label(
         method=method,
         deviation_m=deviation_m,
         noise_std_rad=noise_std_rad,
+        hidden=ann.hidden_emitters > 0,
     )
     labels.update(found)
+    emitters = angle_emitters((*ann.emitters, *found.values()), formation)
     by_emitter = dict(named)
     by_emitter.update({found[t]: unknown[t] for t in found})
     record.setdefault("labels", {})

@@ -47,7 +47,8 @@ class Verdict:
 def role_in(ann: RoundAnnouncement, uav: int) -> Role:
     if uav in ann.receivers:
         return Role.RECEIVER
-    if uav in ann.emitters:
+    if uav in ann.emitters or ann.hidden_emitters:
+        # With withheld emitter numbers every drone that does not receive emits.
         return Role.EMITTER
     return Role.IDLE
 

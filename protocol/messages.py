@@ -171,6 +171,9 @@ class RoundAnnouncement:
     ``k_outer`` is the outer-round index used for the step scale ``eta_outer ** k_outer``;
     ``deadline_s`` is how long (seconds) the conductor waits for the round's reports.
     Emitters include FY00 and FY01; receivers and emitters are disjoint.
+    ``hidden_emitters`` counts the further emitters whose numbers the round withholds
+    (``--hide-emitter-ids``): then ``emitters`` names only the known ones and each receiver must
+    identify the others from its angles alone (paper section 4.2).
     """
 
     TYPE: ClassVar[str] = "RoundAnnouncement"
@@ -181,6 +184,7 @@ class RoundAnnouncement:
     explore: str
     k_outer: int
     deadline_s: float
+    hidden_emitters: int = 0
 
     def __post_init__(self) -> None:
         try:
@@ -203,6 +207,8 @@ class RoundAnnouncement:
         object.__setattr__(self, "deadline_s", _float("deadline_s", self.deadline_s, 0.0, 86400.0))
         if self.deadline_s <= 0.0:
             raise ProtocolError("deadline_s", "must be > 0", self.deadline_s)
+        hidden = _int("hidden_emitters", self.hidden_emitters, 0, MAX_BEARINGS - len(em))
+        object.__setattr__(self, "hidden_emitters", hidden)
 
     def check_ids(self, n_drones: int) -> None:
         for name in ("emitters", "receivers"):
@@ -440,7 +446,7 @@ def _parse(payload: object) -> dict[str, Any]:
 
 
 _FLOAT_FIELDS = {"t_s", "deadline_s", "error_estimate_m", "bearing_rad"}
-_INT_FIELDS = {"receiver", "round", "seq", "k_outer", "uav", "probes", "track"}
+_INT_FIELDS = {"receiver", "round", "seq", "k_outer", "uav", "probes", "track", "hidden_emitters"}
 
 
 def _check_json_type(name: str, v: object, expect: str) -> None:

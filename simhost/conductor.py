@@ -319,16 +319,21 @@ class Conductor:
 
     def run_round(self, plan: RoundPlan) -> RoundResult:
         t0 = self._clock()
+        # With withheld emitter numbers the announcement names only the known emitters too, so
+        # the receivers identify the others from their angles alone (paper section 4.2).
+        known = self.sensor.model.known_emitters if self.sensor.model.hide_emitter_ids else None
+        named = plan.emitters if known is None else tuple(e for e in plan.emitters if e in known)
         ann = RoundAnnouncement(
             run=self.run_name,
             round=plan.round,
-            emitters=plan.emitters,
+            emitters=named,
             receivers=plan.receivers,
             explore=self.explore,
             k_outer=plan.k_outer,
             deadline_s=self.round_timeout_s,
+            hidden_emitters=len(plan.emitters) - len(named),
         )
-        self.sensor.begin_round(ann)
+        self.sensor.begin_round(ann, plan.emitters)
         self._round_pub.put(encode(ann))
         self.events.log(
             "round_start", round=plan.round, emitters=plan.emitters, receivers=plan.receivers

@@ -133,9 +133,14 @@ class SensorService:
 
     # ---- rounds ----------------------------------------------------------------------------
 
-    def begin_round(self, announcement: RoundAnnouncement) -> RoundTracks:
-        """Make ``announcement`` the current round; returns its (seeded, shuffled) tracks."""
-        tracks = self.model.tracks(announcement.round, announcement.emitters)
+    def begin_round(
+        self, announcement: RoundAnnouncement, emitters: tuple[int, ...] | None = None
+    ) -> RoundTracks:
+        """Make ``announcement`` the current round; returns its (seeded, shuffled) tracks.
+
+        ``emitters`` are the round's true emitters when the announcement withholds some of them
+        (``hidden_emitters``); by default the announced ones."""
+        tracks = self.model.tracks(announcement.round, emitters or announcement.emitters)
         with self._lock:
             self._round = announcement
             self._tracks = tracks
