@@ -214,7 +214,15 @@ def _zenoh_session(cfg: MissionConfig) -> tuple[Any, str]:
 
     if cfg.router:
         return zenoh_session.open_client(cfg.router), cfg.router
-    return zenoh_session.open_router(cfg.zenoh_listen), cfg.zenoh_listen
+    try:
+        return zenoh_session.open_router(cfg.zenoh_listen), cfg.zenoh_listen
+    except Exception as exc:  # zenoh.ZError does not subclass OSError
+        if "Address already in use" in str(exc):
+            raise MissionError(
+                f"cannot listen on {cfg.zenoh_listen}: the address is in use (another mission or "
+                "router?); choose another with --zenoh-listen, or join it with --router"
+            ) from None
+        raise MissionError(f"cannot open the Zenoh router on {cfg.zenoh_listen}: {exc}") from None
 
 
 def _tlog_setpoints(path: Path) -> dict[int, int]:
