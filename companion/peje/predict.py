@@ -14,8 +14,10 @@ unknown local origin cancels.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -28,6 +30,8 @@ FloatArray = NDArray[np.float64]
 
 GN_ITERATIONS = 8
 _DAMPING = 1e-12  # relative Levenberg damping: makes the one-angle case (n = 0) a min-norm step
+_TWO_PI = 2 * np.pi
+_INV_TWO_PI = 1.0 / (2.0 * math.pi)
 
 
 class DegenerateGeometry(ValueError):
@@ -107,6 +111,150 @@ def predict_targets_batch(
     return target, p_hat
 
 
+class _Degenerate(Exception):
+    """The scalar path met a zero distance (receiver on an emitter): use the batched form."""
+
+
+def _wrap1(a: float) -> float:
+    """:func:`wrap_angle_diff` of one float, the same operations in the same order."""
+    return a + _TWO_PI * math.floor((math.pi - a) * _INV_TWO_PI)
+
+
+def _alpha_grad_1(
+    px: float, py: float, f0x: float, f0y: float, ex: list[float], ey: list[float]
+) -> tuple[list[float], list[float], list[float]]:
+    """:func:`alpha_and_gradient` for one receiver, as Python floats: ``(alpha, gx, gy)``.
+
+    Every operation is the one numpy does element-wise, in the same order; the arctangent is
+    numpy's own (``np.arctan2``, which may use SIMD code that differs from ``math.atan2`` in the
+    last bit), so the results are bit-identical to the batched form.
+    """
+    ux = f0x - px
+    uy = f0y - py
+    vx = [x - px for x in ex]
+    vy = [y - py for y in ey]
+    cross = [ux * b - uy * a for a, b in zip(vx, vy, strict=True)]
+    dot = [ux * a + uy * b for a, b in zip(vx, vy, strict=True)]
+    alpha = [a + _TWO_PI if a < 0 else a for a in np.arctan2(cross, dot).tolist()]
+    nu = ux * ux + uy * uy
+    if nu == 0.0:
+        raise _Degenerate
+    gu_x = uy / nu
+    gu_y = ux / nu
+    gx: list[float] = []
+    gy: list[float] = []
+    for a, b in zip(vx, vy, strict=True):
+        nv = a * a + b * b
+        if nv == 0.0:
+            raise _Degenerate
+        gx.append(b / nv - gu_x)
+        gy.append(-a / nv + gu_y)
+    return alpha, gx, gy
+
+
+def _gauss_newton_fix_1(
+    target: list[float],
+    f0x: float,
+    f0y: float,
+    ex: list[float],
+    ey: list[float],
+    w: list[float],
+    px: float,
+    py: float,
+    iterations: int,
+) -> tuple[float, float]:
+    """:func:`gauss_newton_fix` for one receiver (B = 1) in Python floats, bit-identical.
+
+    numpy sums a short row left to right starting from its first element; the sums below do the
+    same (the first term initialises each sum).
+    """
+    n = len(target)
+    for _ in range(iterations):
+        alpha, gx, gy = _alpha_grad_1(px, py, f0x, f0y, ex, ey)
+        a11 = a12 = a22 = b1 = b2 = 0.0
+        for j in range(n):
+            a = target[j] - alpha[j]
+            r = a + _TWO_PI * math.floor((math.pi - a) * _INV_TWO_PI)  # wrap_angle_diff
+            gxj = gx[j]
+            gyj = gy[j]
+            wgx = w[j] * gxj
+            wgy = w[j] * gyj
+            if j == 0:
+                a11, a12, a22, b1, b2 = wgx * gxj, wgx * gyj, wgy * gyj, wgx * r, wgy * r
+            else:
+                a11 += wgx * gxj
+                a12 += wgx * gyj
+                a22 += wgy * gyj
+                b1 += wgx * r
+                b2 += wgy * r
+        lam = _DAMPING * (a11 + a22)
+        a11 = a11 + lam
+        a22 = a22 + lam
+        det = a11 * a22 - a12 * a12
+        if det == 0.0:  # numpy: x / 0 is inf or nan, replaced by 0
+            dx = dy = 0.0
+        else:
+            dx = (a22 * b1 - a12 * b2) / det
+            dy = (a11 * b2 - a12 * b1) / det
+            if not math.isfinite(dx):
+                dx = 0.0
+            if not math.isfinite(dy):
+                dy = 0.0
+        px = px + dx
+        py = py + dy
+    return px, py
+
+
+@lru_cache(maxsize=4096)
+def _desired_geometry(
+    formation: Formation, receiver_id: int, emitters: tuple[int, ...]
+) -> tuple[tuple[float, ...], float, float, tuple[float, ...], tuple[float, ...], float, float]:
+    """Desired angles, FY00's and the emitters' desired places, the receiver's desired place
+    (computed once per receiver and emitter set with the same numpy calls as the batched path)."""
+    des = formation.all_desired_xy()
+    em = des[list(emitters)]
+    des_alpha = measure_alpha(des[receiver_id], des[0], em)
+    return (
+        tuple(des_alpha.tolist()),
+        float(des[0, 0]),
+        float(des[0, 1]),
+        tuple(em[:, 0].tolist()),
+        tuple(em[:, 1].tolist()),
+        float(des[receiver_id, 0]),
+        float(des[receiver_id, 1]),
+    )
+
+
+def _predict_one(
+    current_xy: tuple[float, float],
+    meas: list[float],
+    w: list[float],
+    geometry: tuple[
+        tuple[float, ...], float, float, tuple[float, ...], tuple[float, ...], float, float
+    ],
+    iterations: int,
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """:func:`predict_targets_batch` for one receiver in Python floats (bit-identical).
+
+    Returns ``(target_local_xy, position_estimate_xy)``; raises :class:`_Degenerate` when a
+    distance is zero (the batched form then decides, with numpy's inf/nan semantics).
+    """
+    des_alpha, f0x, f0y, ex_t, ey_t, dkx, dky = geometry
+    ex, ey = list(ex_t), list(ey_t)
+    hx, hy = _gauss_newton_fix_1(meas, f0x, f0y, ex, ey, w, dkx, dky, iterations)
+    alpha_hat, _, _ = _alpha_grad_1(hx, hy, f0x, f0y, ex, ey)
+    resid = [_wrap1(m - a) for m, a in zip(meas, alpha_hat, strict=True)]
+    if all(abs(r) == 0.0 for r in resid):
+        tx, ty = dkx, dky
+    else:
+        goal = [d - r for d, r in zip(des_alpha, resid, strict=True)]
+        tx, ty = _gauss_newton_fix_1(goal, f0x, f0y, ex, ey, w, dkx, dky, iterations)
+    target = (current_xy[0] + (tx - hx), current_xy[1] + (ty - hy))
+    if not (math.isfinite(target[0]) and math.isfinite(target[1])):
+        raise DegenerateGeometry(f"predict step produced non-finite target {target!r}")
+    return target, (hx, hy)
+
+
 @dataclass(frozen=True)
 class PredictStep:
     """Result of one predict-mode round for one receiver."""
@@ -145,6 +293,22 @@ def predict_step(
     if not np.all(np.isfinite(meas)):
         raise ValueError(f"measured_alpha_rad must be finite, got {meas!r}")
     w = eq22_weights(len(emitters) - 1) if weights is None else np.asarray(weights, dtype=float)
+    cur = np.asarray(current_local_xy, dtype=float).reshape(-1)
+    if w.shape == meas.shape and cur.shape == (2,) and np.all(np.isfinite(w)):
+        # Fast path: one receiver in Python floats, bit-identical to the batched form below.
+        geometry = _desired_geometry(formation, k, emitters)
+        try:
+            target_xy, hat_xy = _predict_one(
+                (float(cur[0]), float(cur[1])), meas.tolist(), w.tolist(), geometry, iterations
+            )
+        except _Degenerate:
+            pass
+        else:
+            return PredictStep(
+                target_local_xy=np.array(target_xy),
+                position_estimate_xy=np.array(hat_xy),
+                error_estimate_m=float(np.hypot(hat_xy[0] - geometry[5], hat_xy[1] - geometry[6])),
+            )
     des = formation.all_desired_xy()
     em_xy = des[list(emitters)][None]
     des_alpha = measure_alpha(des[k], des[0], des[list(emitters)])
