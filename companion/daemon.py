@@ -141,6 +141,7 @@ class Companion:
         self._status = CompanionStatus(uav=cfg.uav, round=-1, state="starting", seq=0)
         self._last_status_s = -math.inf
         self._ready = False
+        self._left_guided = False  # seen disarmed / not GUIDED since the vehicle was last ready
         self._ready_state = ("waiting_vehicle", "starting")
         self.current_local_xy: tuple[float, float] | None = None
         self.down_m: float | None = None
@@ -283,8 +284,11 @@ class Companion:
             self._on_ready()
         elif not r.ready and self._ready:
             self._ready = False
+            self._left_guided = False
             self.fc.link.stop_target_stream()
             self.log.warning("vehicle_not_ready", state=r.state, why=r.why)
+        if not r.ready and r.state == "waiting_guided":
+            self._left_guided = True  # mode or arming changed: the current point is void
         if key != self._ready_state:
             self._ready_state = key
             state = r.state
@@ -311,6 +315,12 @@ class Companion:
         if pos is None:
             return
         self._ready = True
+        if self.fc.current_target is not None and not self._left_guided:
+            # Only the link was lost (a cut, a reconnect): the vehicle stayed armed in GUIDED,
+            # holding the last target; keep it as the current point and stream it again.
+            self.fc.link.start_target_stream(self.cfg.stream_rate_hz)
+            self.log.info("vehicle_ready", resumed_target_ned=self.fc.current_target)
+            return
         self.fc.link.clear_target()
         self.current_local_xy = pos[0]
         self.down_m = -self.cfg.altitude_m if self.cfg.altitude_m is not None else pos[1]

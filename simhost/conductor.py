@@ -17,6 +17,7 @@ separate so they can be tested without sockets.
 from __future__ import annotations
 
 import contextlib
+import math
 import threading
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -143,6 +144,8 @@ class RoundResult:
     max_live_vs_planned_m: float | None
     max_error_m: float
     published: list[int] = field(default_factory=list)
+    absent: list[int] = field(default_factory=list)  # not alive at the start, no report
+    resends: int = 0
 
 
 class Conductor:
@@ -158,6 +161,7 @@ class Conductor:
         *,
         explore: str = "predict",
         round_timeout_s: float = 10.0,
+        resend_after_s: float | None = None,
         events: EventLog | None = None,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
@@ -168,12 +172,16 @@ class Conductor:
         self.formation = formation
         self.explore = explore
         self.round_timeout_s = float(round_timeout_s)
+        # Re-send the announcement and the missing receivers' observations this often while
+        # reports are missing (lost puts, a restarted router); companions drop the copies.
+        self.resend_after_s = resend_after_s
         self.events = events or EventLog()
         self._clock = clock
         self._cond = threading.Condition()
         self._reports: dict[tuple[int, int], CompanionStatus] = {}
         self.latest: dict[int, CompanionStatus] = {}
         self.alive: set[int] = set()
+        self._restarted: set[int] = set()
         self.counters: dict[str, int] = {"status_received": 0, "status_rejected": 0}
         self._round_pub: Any = None
         self._subs: list[Any] = []
@@ -205,8 +213,9 @@ class Conductor:
         with self._cond:
             self.counters["status_received"] += 1
             prev = self.latest.get(st.uav)
-            if prev is None or st.seq >= prev.seq:
+            if prev is None or st.seq >= prev.seq or st.uav in self._restarted:
                 self.latest[st.uav] = st
+                self._restarted.discard(st.uav)
             if st.is_round_report and st.round >= 0:
                 self._reports.setdefault((st.round, st.uav), st)
             self._cond.notify_all()
@@ -221,6 +230,10 @@ class Conductor:
                 self.alive.add(k)
             else:
                 self.alive.discard(k)
+                # A restarted companion counts its status seq from 1 again: its next status
+                # replaces the old one's whatever the seq (else the old, higher seq would hide
+                # the new companion's state and readiness).
+                self._restarted.add(k)
             self._cond.notify_all()
         self.events.log("companion_up" if up else "companion_down", uav=k)
 
@@ -247,9 +260,15 @@ class Conductor:
         with self._cond:
             while True:
                 pending = {
-                    k: (self.latest[k].state if k in self.latest else "no status")
+                    k: (
+                        self.latest[k].state
+                        if k in self.latest and k not in self._restarted
+                        else "no status"
+                    )
                     for k in want
-                    if k not in self.latest or self.latest[k].state in NOT_READY_STATES
+                    if k not in self.latest
+                    or k in self._restarted
+                    or self.latest[k].state in NOT_READY_STATES
                 }
                 left = deadline - self._clock()
                 if not pending or left <= 0:
@@ -340,19 +359,40 @@ class Conductor:
         )
         published = self.sensor.publish_round(plan.receivers)
         deadline = t0 + self.round_timeout_s
+        # A receiver whose liveliness token is down when the round starts (killed, not back
+        # yet) is not waited for: it is "absent", not late; its report is taken if it comes.
         with self._cond:
-            while True:
-                missing = [k for k in plan.receivers if (plan.round, k) not in self._reports]
-                left = deadline - self._clock()
-                if not missing or left <= 0:
-                    break
-                self._cond.wait(min(left, 0.1))
+            absent_at_start = {k for k in plan.receivers if k not in self.alive}
+        period = self.resend_after_s
+        next_resend = t0 + period if period else math.inf
+        resends = 0
+        while True:
+            with self._cond:
+                while True:
+                    missing = [k for k in plan.receivers if (plan.round, k) not in self._reports]
+                    waiting = [k for k in missing if k not in absent_at_start]
+                    now = self._clock()
+                    if not waiting or now >= deadline or now >= next_resend:
+                        break
+                    self._cond.wait(min(deadline, next_resend) - now)
+            if not waiting or now >= deadline:
+                break
+            resends += 1
+            self.counters["resends"] = self.counters.get("resends", 0) + 1
+            self.events.log("round_resend", round=plan.round, missing=missing, n=resends)
+            self._round_pub.put(encode(ann))
+            self.sensor.publish_round(missing)
+            next_resend = now + float(period or math.inf)
+        with self._cond:
             reports = {
                 k: self._reports[(plan.round, k)]
                 for k in plan.receivers
                 if (plan.round, k) in self._reports
             }
-        late = sorted(set(plan.receivers) - set(reports))
+        absent = sorted(absent_at_start - set(reports))
+        late = sorted(set(plan.receivers) - set(reports) - absent_at_start)
+        for k in absent:
+            self.events.log("round_receiver_absent", round=plan.round, uav=k)
         for k in late:
             self.events.log("round_report_missing", round=plan.round, uav=k)
         # Wait for each reported target to be reached (kinematic dynamics take time).
@@ -373,6 +413,8 @@ class Conductor:
             late=late,
             live_xy=live,
             wall_s=self._clock() - t0,
+            absent=absent,
+            resends=resends,
             max_live_vs_planned_m=lvp,
             max_error_m=max_distance_m(live, desired),
             published=published,
@@ -382,6 +424,8 @@ class Conductor:
             round=plan.round,
             states={k: st.state for k, st in reports.items()},
             late=late,
+            absent=absent,
+            resends=resends,
             max_error_m=result.max_error_m,
             max_live_vs_planned_m=lvp,
             wall_s=result.wall_s,

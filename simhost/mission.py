@@ -66,11 +66,34 @@ class MissionConfig:
     plan_generations: int | None = None
     plan_population: int | None = None
     formation: Formation = field(default=PAPER_FORMATION)
+    # fault injection (simhost/faults.py, docs/reliability.md)
+    resend_after_s: float | None = None  # None: 1 s in predict mode, 5 s in probe mode
+    kill_companion: tuple[str, ...] = ()
+    cut_mavlink: tuple[str, ...] = ()
+    attack_mavlink: tuple[str, ...] = ()
+    restart_router: str | None = None
+    fault_observations: str | None = None
+    fuzz_zenoh: int = 0
+
+    def fault_plan(self) -> Any:
+        from simhost.faults import plan_from_options
+
+        return plan_from_options(
+            kill_companion=self.kill_companion,
+            cut_mavlink=self.cut_mavlink,
+            attack_mavlink=self.attack_mavlink,
+            restart_router=self.restart_router,
+            fault_observations=self.fault_observations,
+            fuzz_zenoh=self.fuzz_zenoh,
+            seed=self.seed,
+        )
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["formation"] = {"radius_m": self.formation.radius_m, "n_circle": self.formation.n_circle}
         d["companion_args"] = list(self.companion_args)
+        for name in ("kill_companion", "cut_mavlink", "attack_mavlink"):
+            d[name] = list(d[name])
         return d
 
 
@@ -208,10 +231,14 @@ def _stop_children(children: list[subprocess.Popen[bytes]], timeout_s: float = 5
 # ---- the mission -------------------------------------------------------------------------------
 
 
-def _zenoh_session(cfg: MissionConfig) -> tuple[Any, str]:
-    """Open the simhost's session: the embedded router, or a client of ``cfg.router``."""
+def _zenoh_session(cfg: MissionConfig, router: Any = None) -> tuple[Any, str]:
+    """Open the simhost's session: the embedded router, or a client of ``cfg.router`` (or of
+    ``router``, an ``emcon-simhost router`` child process the mission runs itself)."""
     from protocol import zenoh_session
 
+    if router is not None:
+        router.start()
+        return zenoh_session.open_client(router.endpoint), router.endpoint
     if cfg.router:
         return zenoh_session.open_client(cfg.router), cfg.router
     try:
@@ -276,7 +303,20 @@ def _run_mission(cfg: MissionConfig, say: Callable[[str], None], t_start: float)
         signing_key_file = str(key_path)
         signing_key = load_signing_key(key_path)
 
+    from simhost.faults import CompanionControl, FaultRunner, RouterProcess
+
+    fault_plan = cfg.fault_plan()
+    fault_plan.check(n, len(plan.schedule), signing=cfg.signing)
+    router_proc = (
+        RouterProcess(cfg.zenoh_listen, out / "router.log")
+        if fault_plan.router_restart is not None and not cfg.router
+        else None
+    )
+    if fault_plan.router_restart is not None and router_proc is None:
+        raise MissionError("--restart-router runs its own router: do not pass --router")
+    faults: FaultRunner | None = None
     children: list[subprocess.Popen[bytes]] = []
+    by_uav: dict[int, subprocess.Popen[bytes]] = {}
     logs: list[Any] = []
     session = None
     fleet = None
@@ -286,7 +326,7 @@ def _run_mission(cfg: MissionConfig, say: Callable[[str], None], t_start: float)
     results: list[RoundResult] = []
     try:
         t = time.monotonic()
-        session, zenoh_endpoint = _zenoh_session(cfg)
+        session, zenoh_endpoint = _zenoh_session(cfg, router_proc)
         fleet = Fleet(
             plan.start_xy,
             base_port=cfg.base_port,
@@ -314,29 +354,66 @@ def _run_mission(cfg: MissionConfig, say: Callable[[str], None], t_start: float)
             cfg.formation,
             explore=cfg.explore,
             round_timeout_s=cfg.round_timeout_s,
+            resend_after_s=(
+                cfg.resend_after_s
+                if cfg.resend_after_s is not None
+                else (1.0 if cfg.explore == "predict" else 5.0)
+            ),
             events=events,
         )
         conductor.start()
+
+        def spawn(k: int) -> int:
+            log_fh = open(out / f"companion-{k}.log", "ab")  # noqa: SIM115
+            logs.append(log_fh)
+            cmd = companion_command(
+                k,
+                run=cfg.run,
+                mavlink_url=f"tcp:127.0.0.1:{cfg.base_port + 10 * k}",
+                zenoh_connect=zenoh_endpoint,
+                signing_key_file=signing_key_file,
+                search=plan.info["search_params"],
+                formation=cfg.formation,
+                extra=cfg.companion_args,
+            )
+            proc = subprocess.Popen(
+                cmd, stdout=log_fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL
+            )
+            children.append(proc)
+            by_uav[k] = proc
+            events.log("companion_spawned", uav=k, pid=proc.pid, cmd=cmd)
+            return proc.pid
+
+        def kill(k: int) -> int | None:
+            proc = by_uav.get(k)
+            if proc is None or proc.poll() is not None:
+                return None
+            proc.kill()  # SIGKILL: no goodbye, no liveliness undeclare
+            proc.wait(5.0)
+            events.log("companion_killed", uav=k, pid=proc.pid)
+            return proc.pid
+
         if cfg.spawn:
+            for f in (out / f"companion-{k}.log" for k in range(n)):
+                f.write_bytes(b"")
             for k in range(n):
-                log_fh = open(out / f"companion-{k}.log", "wb")  # noqa: SIM115
-                logs.append(log_fh)
-                cmd = companion_command(
-                    k,
-                    run=cfg.run,
-                    mavlink_url=f"tcp:127.0.0.1:{cfg.base_port + 10 * k}",
-                    zenoh_connect=zenoh_endpoint,
-                    signing_key_file=signing_key_file,
-                    search=plan.info["search_params"],
-                    formation=cfg.formation,
-                    extra=cfg.companion_args,
-                )
-                children.append(
-                    subprocess.Popen(
-                        cmd, stdout=log_fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL
-                    )
-                )
-                events.log("companion_spawned", uav=k, pid=children[-1].pid, cmd=cmd)
+                spawn(k)
+        if not fault_plan.empty:
+            faults = FaultRunner(
+                fault_plan,
+                run=cfg.run,
+                n_drones=n,
+                zenoh_endpoint=zenoh_endpoint,
+                fleet=fleet,
+                conductor=conductor,
+                sensor=sensor,
+                companions=CompanionControl(kill=kill, spawn=spawn) if cfg.spawn else None,
+                router=router_proc,
+                tlog=tlog,
+                events=events,
+                signing=cfg.signing,
+                ready_timeout_s=cfg.companion_timeout_s,
+            )
         timings["setup_s"] = time.monotonic() - t
 
         t = time.monotonic()
@@ -366,7 +443,11 @@ def _run_mission(cfg: MissionConfig, say: Callable[[str], None], t_start: float)
 
         t = time.monotonic()
         plans = round_plans(plan.schedule, n, list(plan.predicted_xy[1:]))
+        if faults is not None:
+            faults.install()
         for rp in plans:
+            if faults is not None:
+                faults.before_round(rp.round)
             res = conductor.run_round(rp)
             results.append(res)
             lvp = res.max_live_vs_planned_m
@@ -381,6 +462,8 @@ def _run_mission(cfg: MissionConfig, say: Callable[[str], None], t_start: float)
     finally:
         if conductor is not None:
             link_counters = conductor.link_counters()
+        if faults is not None:
+            faults.close()
         _stop_children(children)
         for fh in logs:
             fh.close()
@@ -398,6 +481,8 @@ def _run_mission(cfg: MissionConfig, say: Callable[[str], None], t_start: float)
         )
         if session is not None:
             session.close()
+        if router_proc is not None:
+            router_proc.stop()
         tlog.close()
         events.log("mission_end", rounds=len(results))
 
@@ -416,6 +501,10 @@ def _run_mission(cfg: MissionConfig, say: Callable[[str], None], t_start: float)
         tlog_setpoints=_tlog_setpoints(out / "mission.tlog"),
         latest_status={k: st for k, st in (conductor.latest.items() if conductor else [])},
     )
+    if faults is not None:
+        rep["faults"] = faults.report()
+    rep["summary"]["companions_absent"] = sorted({k for r in results for k in r.absent})
+    rep["summary"]["resends"] = sum(r.resends for r in results)
     timings["report_s"] = time.monotonic() - t
     timings["total_s"] = time.monotonic() - t_start
     rep["timings"] = timings
@@ -474,6 +563,8 @@ def build_report(
                 "states": {str(k): st.state for k, st in res.reports.items()},
                 "probes": {str(k): st.probes for k, st in res.reports.items()},
                 "late": res.late,
+                "absent": res.absent,
+                "resends": res.resends,
                 "live_xy": res.live_xy.tolist(),
                 "planned_xy": pred.tolist(),
                 "max_live_vs_planned_m": res.max_live_vs_planned_m,

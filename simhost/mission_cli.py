@@ -69,6 +69,51 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--generations", type=int, help="planner generations (GA)")
     p.add_argument("--population", type=int, help="planner population (GA)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    f = p.add_argument_group("fault injection (docs/reliability.md)")
+    f.add_argument(
+        "--resend-after-s",
+        type=float,
+        help="re-send a round's announcement and missing observations this often while reports "
+        "are missing [1 predict, 5 probe]",
+    )
+    f.add_argument(
+        "--kill-companion",
+        action="append",
+        default=[],
+        metavar="K@ROUND[:restart]",
+        help="SIGKILL companion K before round ROUND (0-based); restart: start it again",
+    )
+    f.add_argument(
+        "--cut-mavlink",
+        action="append",
+        default=[],
+        metavar="K@ROUND",
+        help="close vehicle K's MAVLink connections before round ROUND",
+    )
+    f.add_argument(
+        "--attack-mavlink",
+        action="append",
+        default=[],
+        metavar="K@ROUND:KIND",
+        help="a third process sends malformed (or, with --signing, forged) MAVLink to vehicle K",
+    )
+    f.add_argument(
+        "--restart-router",
+        metavar="ROUND[:DOWN_S]",
+        help="run emcon-simhost router as a child process and SIGKILL/restart it before ROUND",
+    )
+    f.add_argument(
+        "--fault-observations",
+        metavar="loss=P,dup=P,delay=P,stale=P,reorder=P",
+        help="lose, duplicate, delay, replay stale observations; reorder announcements",
+    )
+    f.add_argument(
+        "--fuzz-zenoh",
+        type=int,
+        default=0,
+        metavar="N",
+        help="before every round put N malformed payloads on the round, bearings, status keys",
+    )
 
 
 def config_from_args(args: argparse.Namespace) -> MissionConfig:
@@ -99,12 +144,20 @@ def config_from_args(args: argparse.Namespace) -> MissionConfig:
         vehicle_host=args.vehicle_host,
         plan_generations=args.generations,
         plan_population=args.population,
+        resend_after_s=args.resend_after_s,
+        kill_companion=tuple(args.kill_companion),
+        cut_mavlink=tuple(args.cut_mavlink),
+        attack_mavlink=tuple(args.attack_mavlink),
+        restart_router=args.restart_router,
+        fault_observations=args.fault_observations,
+        fuzz_zenoh=args.fuzz_zenoh,
     )
 
 
 def run(args: argparse.Namespace) -> int:
     try:
         cfg = config_from_args(args)
+        cfg.fault_plan()  # parse the fault options now: bad ones exit 2
     except ValueError as exc:
         print(f"emcon-simhost mission: {exc}", file=sys.stderr)
         return 2
