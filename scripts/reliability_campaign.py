@@ -1,0 +1,78 @@
+"""Run the reliability campaign and write its table into ``docs/reliability.md``.
+
+Every case is a live ``emcon-simhost mission`` (ten companion processes, real Zenoh and MAVLink
+on loopback) with seeded fault options; see :mod:`simhost.faults` and :mod:`simhost.reliability`.
+
+    .venv/bin/python scripts/reliability_campaign.py            # full campaign (seeds 3, 4, 5)
+    .venv/bin/python scripts/reliability_campaign.py --quick    # the fast half (as in CI)
+    .venv/bin/python scripts/reliability_campaign.py --quick --no-write --out /tmp/rc
+
+The table goes between ``<!-- campaign:begin -->`` and ``<!-- campaign:end -->`` in the document
+(``--doc``); every row, with every check, is also written to ``OUT/campaign.json``. Exit code 0
+when every row passed, 1 otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+from simhost.reliability import full_cases, markdown_table, quick_cases, run_case
+
+BEGIN, END = "<!-- campaign:begin -->", "<!-- campaign:end -->"
+
+
+def write_table(doc: Path, text: str) -> None:
+    body = doc.read_text() if doc.exists() else f"# Reliability\n\n{BEGIN}\n{END}\n"
+    if BEGIN not in body or END not in body:
+        body += f"\n{BEGIN}\n{END}\n"
+    head, rest = body.split(BEGIN, 1)
+    _, tail = rest.split(END, 1)
+    doc.write_text(f"{head}{BEGIN}\n{text}\n{END}{tail}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="only the fast half (one seed, short)")
+    p.add_argument("--seeds", default="3,4,5", help="seeds of the full campaign [3,4,5]")
+    p.add_argument("--out", default="out/reliability", help="mission outputs [out/reliability]")
+    p.add_argument("--doc", default="docs/reliability.md", help="document to write the table in")
+    p.add_argument("--no-write", action="store_true", help="print the table only")
+    args = p.parse_args(argv)
+    seeds = tuple(int(s) for s in args.seeds.split(","))
+    cases = quick_cases(seeds[0]) if args.quick else full_cases(seeds)
+    out = Path(args.out)
+    rows = []
+    t0 = time.monotonic()
+    for case in cases:
+        t = time.monotonic()
+        run = run_case(case, out / case.name)
+        rows.extend(run.rows)
+        verdict = "pass" if all(r["passed"] for r in run.rows) else "FAIL"
+        print(f"{case.name:28s} {verdict}  {time.monotonic() - t:6.1f} s", flush=True)
+        for r in run.rows:
+            if not r["passed"]:
+                failed = [k for k, ok in r["checks"].items() if not ok]
+                print(f"    {r['row']}: failed {failed}", flush=True)
+    wall = time.monotonic() - t0
+    table = markdown_table(rows)
+    cmd = "scripts/reliability_campaign.py" + (" --quick" if args.quick else "")
+    stamp = (
+        f"Made by `.venv/bin/python {cmd}` ({len(cases)} missions, {wall:.0f} s wall, "
+        f"seeds {','.join(map(str, seeds[:1] if args.quick else seeds))}, "
+        f"{platform.machine()}, Python {platform.python_version()})."
+    )
+    text = f"{stamp}\n\n{table}"
+    print(text)
+    (out / "campaign.json").write_text(json.dumps(rows, indent=1, default=str))
+    if not args.no_write:
+        write_table(Path(args.doc), text)
+    return 0 if all(r["passed"] for r in rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
