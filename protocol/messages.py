@@ -65,6 +65,8 @@ ROUND_REPORT_STATES = frozenset(
 
 
 def _int(name: str, v: object, lo: int, hi: int) -> int:
+    if type(v) is int and lo <= v <= hi:  # fast path (a bool's type is bool, not int)
+        return v
     if isinstance(v, bool):
         raise ProtocolError(name, "must be an integer, not a boolean", v)
     try:
@@ -77,6 +79,8 @@ def _int(name: str, v: object, lo: int, hi: int) -> int:
 
 
 def _float(name: str, v: object, lo: float = -math.inf, hi: float = math.inf) -> float:
+    if type(v) is float and lo <= v <= hi and v - v == 0.0:  # fast path: finite, in range
+        return v
     if isinstance(v, bool) or not isinstance(v, numbers.Real):
         raise ProtocolError(name, "must be a number", v)
     f = float(v)
@@ -388,13 +392,13 @@ def to_obj(msg: Message) -> dict[str, Any]:
     if type(msg) not in MESSAGE_TYPES.values():
         raise ProtocolError("type", "not a message", type(msg).__name__)
     obj: dict[str, Any] = {"schema": SCHEMA_VERSION, "type": msg.TYPE}
-    for f in fields(msg):
-        v = getattr(msg, f.name)
-        if f.name == "bearings":
+    for name in _field_names(type(msg))[0]:
+        v = getattr(msg, name)
+        if name == "bearings":
             v = [{"track": b.track, "emitter": b.emitter, "bearing_rad": b.bearing_rad} for b in v]
         elif isinstance(v, tuple):
             v = list(v)
-        obj[f.name] = v
+        obj[name] = v
     return obj
 
 
@@ -411,12 +415,19 @@ def _reject_constant(name: str) -> None:
 
 
 def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
+    out: dict[str, Any] = dict(pairs)
+    if len(out) == len(pairs):
+        return out
+    out = {}
     for k, v in pairs:
         if k in out:
             raise ProtocolError(k, "duplicate key")
         out[k] = v
     return out
+
+
+# json.loads(text, **kw) builds a decoder per call; one shared decoder is the same and cheaper.
+_DECODER = json.JSONDecoder(parse_constant=_reject_constant, object_pairs_hook=_no_duplicates)
 
 
 def _parse(payload: object) -> dict[str, Any]:
@@ -433,7 +444,7 @@ def _parse(payload: object) -> dict[str, Any]:
     except UnicodeDecodeError as exc:
         raise ProtocolError("payload", f"not UTF-8 ({exc.reason} at byte {exc.start})") from None
     try:
-        obj = json.loads(text, parse_constant=_reject_constant, object_pairs_hook=_no_duplicates)
+        obj = _DECODER.decode(text)
     except ProtocolError:
         raise
     except RecursionError:
@@ -451,6 +462,9 @@ _INT_FIELDS = {"receiver", "round", "seq", "k_outer", "uav", "probes", "track", 
 
 def _check_json_type(name: str, v: object, expect: str) -> None:
     """Raw JSON type checks that Python construction would otherwise coerce."""
+    t = type(v)
+    if t is int or (t is float and expect == "float"):  # fast path
+        return
     if expect == "int" and (isinstance(v, bool) or not isinstance(v, int)):
         raise ProtocolError(name, "must be a JSON integer", v)
     if expect == "float" and (isinstance(v, bool) or not isinstance(v, int | float)):
@@ -464,9 +478,29 @@ def _check_number_list(name: str, v: object, kind: str) -> None:
         _check_json_type(f"{name}[{i}]", x, kind)
 
 
+def _new_bearing(track: int, emitter: int | None, bearing_rad: float) -> Bearing:
+    """A :class:`Bearing` of values already checked (what ``__post_init__`` would store)."""
+    b = object.__new__(Bearing)
+    object.__setattr__(b, "track", track)
+    object.__setattr__(b, "emitter", emitter)
+    object.__setattr__(b, "bearing_rad", bearing_rad)
+    return b
+
+
 def _bearing_from_obj(name: str, raw: object) -> Bearing:
     if not isinstance(raw, dict):
         raise ProtocolError(name, "must be an object", raw)
+    if len(raw) == 3 and "track" in raw and "emitter" in raw and "bearing_rad" in raw:
+        t, e, b = raw["track"], raw["emitter"], raw["bearing_rad"]
+        if (
+            type(t) is int
+            and (e is None or type(e) is int)
+            and type(b) is float
+            and 0 <= t <= MAX_TRACK
+            and (e is None or 0 <= e <= MAX_UAV_ID)
+            and -MAX_ABS_BEARING_RAD <= b <= MAX_ABS_BEARING_RAD
+        ):  # fast path: every check of the general path below passes
+            return _new_bearing(t, e, b)
     want = {"track", "emitter", "bearing_rad"}
     missing = want - raw.keys()
     if missing:
@@ -484,6 +518,18 @@ def _bearing_from_obj(name: str, raw: object) -> Bearing:
         raise ProtocolError(f"{name}.{exc.field}", exc.reason, exc.value) from None
 
 
+_FIELD_NAMES: dict[type, tuple[tuple[str, ...], frozenset[str]]] = {}
+
+
+def _field_names(cls: type) -> tuple[tuple[str, ...], frozenset[str]]:
+    """The dataclass field names of a message type, and those plus ``schema`` and ``type``."""
+    got = _FIELD_NAMES.get(cls)
+    if got is None:
+        names = tuple(f.name for f in fields(cls))
+        got = _FIELD_NAMES[cls] = (names, frozenset((*names, "schema", "type")))
+    return got
+
+
 def from_obj(obj: dict[str, Any], expected_type: type[M], *, n_drones: int | None = None) -> M:
     """Validate a parsed JSON object as ``expected_type`` (see :func:`decode`)."""
     if "schema" not in obj:
@@ -495,13 +541,14 @@ def from_obj(obj: dict[str, Any], expected_type: type[M], *, n_drones: int | Non
         raise ProtocolError("type", "missing")
     if obj["type"] != expected_type.TYPE:
         raise ProtocolError("type", f"expected {expected_type.TYPE}", obj["type"])
-    names = [f.name for f in fields(expected_type)]
+    names, allowed = _field_names(expected_type)
     for n in names:
         if n not in obj:
             raise ProtocolError(n, "missing")
-    for k in obj:
-        if k not in names and k not in ("schema", "type"):
-            raise ProtocolError(k, "unknown field")
+    if len(obj) != len(allowed):  # every field is present: an extra key is an unknown field
+        for k in obj:
+            if k not in allowed:
+                raise ProtocolError(k, "unknown field")
     kwargs: dict[str, Any] = {}
     for n in names:
         v = obj[n]

@@ -11,7 +11,9 @@
   listen this round, or a target the vehicle never reaches are answered with an error reply and
   counted.
 
-Probe queries are handled by one worker thread per drone, so a slow vehicle never stalls another
+A probe whose target the vehicle already holds (the usual case: the companion sends the target
+over MAVLink before it asks) is answered in the queryable callback itself; any other is handed to
+that drone's worker thread, which waits for the vehicle, so a slow vehicle never stalls another
 drone's probes nor the session's callbacks.
 """
 
@@ -81,6 +83,7 @@ class SensorService:
         self._clock = clock
         self._on_event = on_event or (lambda name, fields: None)
         self._lock = threading.Lock()
+        self._count_lock = threading.Lock()
         self._round: RoundAnnouncement | None = None
         self._tracks: RoundTracks | None = None
         self.counters: Counter[str] = Counter()
@@ -106,7 +109,7 @@ class SensorService:
             worker.start()
             self._workers.append(worker)
             self._queryables.append(
-                self._session.declare_queryable(keys.probe_key(self._run, k), q.put)
+                self._session.declare_queryable(keys.probe_key(self._run, k), self._on_query(k, q))
             )
 
     def close(self) -> None:
@@ -176,9 +179,9 @@ class SensorService:
             receiver, self._vehicles[receiver].position_xy, emitter_xy, tracks, seq=seq
         )
         if len(readings) < 2:
-            self.counters["observations_too_few_signals"] += 1
+            self._count("observations_too_few_signals")
             return None
-        self.counters["readings_missed"] += len(tracks.emitters_by_track) - len(readings)
+        self._count("readings_missed", len(tracks.emitters_by_track) - len(readings))
         return BearingObservation(
             receiver=receiver,
             round=tracks.round,
@@ -196,29 +199,63 @@ class SensorService:
                 self._on_event("observation_skipped", {"uav": k, "reason": "too few signals"})
                 continue
             self._publishers[k].put(encode(obs))
-            self.counters["observations_published"] += 1
+            self._count("observations_published")
             sent.append(k)
         return sent
 
     # ---- probes ----------------------------------------------------------------------------
 
+    def _on_query(self, k: int, q: queue.Queue[Any]) -> Callable[[Any], None]:
+        """The queryable callback of drone ``k``: check the request, and answer it at once when
+        the vehicle already holds the target (the usual case: the companion sends the target over
+        MAVLink before it asks); otherwise hand it to the drone's worker, which waits for the
+        vehicle. Answering in the callback saves a thread hand-off per probe."""
+
+        def on_query(query: Any) -> None:
+            handed = False
+            try:
+                req = self._check_probe(k, query)
+                if req is None:
+                    return
+                if self._vehicles[k].wait_for_target(tuple(req.target_ned), 0.0):
+                    self._reply_probe(k, query, req)
+                    return
+                q.put((query, req))
+                handed = True
+            except Exception as exc:  # never let one bad query escape into Zenoh
+                self._count("probe_errors")
+                log.exception("probe for uav %d failed", k)
+                self._reply_err(query, f"sensor error: {exc}")
+            finally:
+                if not handed:
+                    with contextlib.suppress(Exception):
+                        query.drop()
+
+        return on_query
+
     def _probe_worker(self, k: int, q: queue.Queue[Any]) -> None:
         while True:
-            query = q.get()
-            if query is None:
+            item = q.get()
+            if item is None:
                 return
+            query, req = item
             try:
-                self._answer_probe(k, query)
+                self._finish_probe(k, query, req)
             except Exception as exc:  # never let one bad query end the worker
-                self.counters["probe_errors"] += 1
+                self._count("probe_errors")
                 log.exception("probe for uav %d failed", k)
                 self._reply_err(query, f"sensor error: {exc}")
             finally:
                 with contextlib.suppress(Exception):
                     query.drop()
 
+    def _count(self, name: str, n: int = 1) -> None:
+        # probes are answered on Zenoh's threads and on the workers: keep the counts exact
+        with self._count_lock:
+            self.counters[name] += n
+
     def _reject(self, query: Any, reason: str, message: str, **fields: Any) -> None:
-        self.counters[f"probe_rejected_{reason}"] += 1
+        self._count(f"probe_rejected_{reason}")
         self._on_event("probe_rejected", {"reason": reason, "message": message, **fields})
         self._reply_err(query, message)
 
@@ -228,16 +265,24 @@ class SensorService:
             query.reply_err(message.encode())
 
     def _answer_probe(self, k: int, query: Any) -> None:
-        self.counters["probe_requests"] += 1
+        """Check, wait for the vehicle and answer one probe query (blocking)."""
+        req = self._check_probe(k, query)
+        if req is not None:
+            self._finish_probe(k, query, req)
+
+    def _check_probe(self, k: int, query: Any) -> ProbeRequest | None:
+        """The query's valid :class:`ProbeRequest` for drone ``k`` this round, or None after an
+        error reply (counted)."""
+        self._count("probe_requests")
         payload = query.payload
         if payload is None:
             self._reject(query, "empty", f"probe for uav {k} without a ProbeRequest payload")
-            return
+            return None
         try:
             req = decode(payload.to_bytes(), ProbeRequest)
         except ProtocolError as exc:
             self._reject(query, "malformed", f"bad ProbeRequest for uav {k}: {exc}", uav=k)
-            return
+            return None
         if req.receiver != k:
             self._reject(
                 query,
@@ -246,7 +291,7 @@ class SensorService:
                 uav=k,
                 receiver=req.receiver,
             )
-            return
+            return None
         with self._lock:
             current = self._round
         if current is None or req.round != current.round:
@@ -258,12 +303,16 @@ class SensorService:
                 uav=k,
                 round=req.round,
             )
-            return
+            return None
         if k not in current.receivers:
             self._reject(
                 query, "not_receiver", f"uav {k} does not listen in round {req.round}", uav=k
             )
-            return
+            return None
+        return req
+
+    def _finish_probe(self, k: int, query: Any, req: ProbeRequest) -> None:
+        """Wait until vehicle ``k`` holds the request's target, then answer."""
         vehicle = self._vehicles[k]
         if not vehicle.wait_for_target(tuple(req.target_ned), self._probe_timeout_s):
             self._reject(
@@ -273,10 +322,15 @@ class SensorService:
                 uav=k,
             )
             return
+        self._reply_probe(k, query, req)
+
+    def _reply_probe(self, k: int, query: Any, req: ProbeRequest) -> None:
+        """Measure where vehicle ``k`` is now and reply (the target is held)."""
         obs = self.measure(k, req.seq)
         if obs is None:
             self._reject(query, "too_few_signals", f"uav {k}: fewer than 2 signals detected", uav=k)
             return
         query.reply(query.key_expr, encode(obs))
-        self.counters["probe_replies"] += 1
-        self.probes_per_uav[k] += 1
+        with self._count_lock:
+            self.counters["probe_replies"] += 1
+            self.probes_per_uav[k] += 1

@@ -18,7 +18,9 @@ from companion.peje import (
     predict_targets_batch,
 )
 from companion.peje import predict as predict_mod
+from protocol.errors import ProtocolError
 from protocol.geometry import PAPER_FORMATION, Formation
+from protocol.messages import MAX_ABS_BEARING_RAD, Bearing, BearingObservation, decode, encode
 
 pytestmark = pytest.mark.unit
 
@@ -104,3 +106,66 @@ def test_degenerate_distances_fall_back_to_the_batched_form(
     slow = predict_step(current, meas, emitters, receiver, PAPER_FORMATION)
     assert slow.target_local_xy.tolist() == fast.target_local_xy.tolist()
     assert slow.position_estimate_xy.tolist() == fast.position_estimate_xy.tolist()
+
+
+def _obs_payload(bearings: list[str]) -> bytes:
+    return (
+        '{"schema":1,"type":"BearingObservation","receiver":3,"round":2,"seq":1,"t_s":5.0,'
+        f'"bearings":[{",".join(bearings)}]}}'
+    ).encode()
+
+
+def test_decoded_bearings_equal_constructed_ones() -> None:
+    rng = np.random.default_rng(11)
+    for _ in range(500):
+        n = int(rng.integers(2, 8))
+        tracks = rng.permutation(256)[:n]
+        emitters = [0, 1, *rng.choice(np.arange(4, 255), size=n - 2, replace=False)]
+        bearings = tuple(
+            Bearing(
+                int(t),
+                None if (j > 1 and rng.random() < 0.5) else int(e),
+                float(rng.uniform(-MAX_ABS_BEARING_RAD, MAX_ABS_BEARING_RAD)),
+            )
+            for j, (t, e) in enumerate(zip(tracks, emitters, strict=True))
+        )
+        obs = BearingObservation(3, 2, 1, float(rng.uniform(0, 1e9)), bearings)
+        got = decode(encode(obs), BearingObservation)
+        assert got == obs
+        assert [type(b.track) for b in got.bearings] == [int] * n
+        assert [type(b.bearing_rad) for b in got.bearings] == [float] * n
+
+
+def test_bearings_the_fast_path_skips_get_the_general_checks() -> None:
+    ok = '{"track":1,"emitter":1,"bearing_rad":0.5}'
+    # an integer bearing is a valid JSON number: accepted, stored as a float
+    got = decode(_obs_payload(['{"track":0,"emitter":0,"bearing_rad":2}', ok]), BearingObservation)
+    assert got.bearings[0].bearing_rad == 2.0 and type(got.bearings[0].bearing_rad) is float
+    bad = {
+        '{"track":0,"emitter":0,"bearing_rad":13.0}': "bearings[0].bearing_rad",
+        '{"track":0,"emitter":0,"bearing_rad":1e400}': "bearings[0].bearing_rad",
+        '{"track":256,"emitter":0,"bearing_rad":0.1}': "bearings[0].track",
+        '{"track":0,"emitter":255,"bearing_rad":0.1}': "bearings[0].emitter",
+        '{"track":0,"emitter":true,"bearing_rad":0.1}': "bearings[0].emitter",
+        '{"track":0.0,"emitter":0,"bearing_rad":0.1}': "bearings[0].track",
+        '{"track":0,"emitter":0,"bearing_rad":"0.1"}': "bearings[0].bearing_rad",
+        '{"track":0,"emitter":0}': "bearings[0].bearing_rad",
+        '{"track":0,"emitter":0,"bearing_rad":0.1,"x":1}': "bearings[0].x",
+        '{"track":0,"track":0,"emitter":0,"bearing_rad":0.1}': "track",
+    }
+    for raw, field in bad.items():
+        with pytest.raises(ProtocolError) as info:
+            decode(_obs_payload([raw, ok]), BearingObservation)
+        assert info.value.field == field, raw
+
+
+def test_unknown_and_duplicate_top_level_keys_are_still_named() -> None:
+    good = _obs_payload(
+        ['{"track":0,"emitter":0,"bearing_rad":0.1}', '{"track":1,"emitter":1,"bearing_rad":0.5}']
+    )
+    with pytest.raises(ProtocolError) as info:
+        decode(good[:-1] + b',"extra":1}', BearingObservation)
+    assert info.value.field == "extra"
+    with pytest.raises(ProtocolError) as info:
+        decode(good[:-1] + b',"seq":2}', BearingObservation)
+    assert info.value.field == "seq" and "duplicate" in info.value.reason
