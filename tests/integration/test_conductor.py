@@ -181,14 +181,18 @@ def test_rounds_collect_reports_and_report_a_late_companion(
         t0 = time.monotonic()
         res = conductor.run_round(plans[0])
         elapsed = time.monotonic() - t0
-        assert res.late == [5, 7]  # FY05 has no companion, FY07's never reports
+        # FY05 has no companion (no liveliness token: absent, not waited for); FY07's never
+        # reports although alive: late.
+        assert res.late == [7]
+        assert res.absent == [5]
         assert sorted(res.reports) == [2, 3, 6, 8, 9]
         assert all(st.state == "done" and st.round == 0 for st in res.reports.values())
         assert 0.9 <= elapsed < 2.0  # waited for the timeout, not forever
-        assert events.count("round_report_missing") == 2
+        assert events.count("round_report_missing") == 1
+        assert events.count("round_receiver_absent") == 1
         res2 = conductor.run_round(plans[1])
         assert set(res2.receivers) == set(range(2, 10))
-        assert res2.late == [5, 7]
+        assert res2.late == [7] and res2.absent == [5]
         assert sorted(res2.reports) == [2, 3, 4, 6, 8, 9]
         assert len(companions.seen[4]) == 1  # FY04 emitted in round 0, listened in round 1
         assert np.allclose(res2.live_xy, table9_xy())  # nobody moved
