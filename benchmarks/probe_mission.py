@@ -14,6 +14,7 @@ Figures depend on the machine and its load; run it on an otherwise idle machine 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import subprocess
@@ -46,10 +47,8 @@ def _comm(path: Path) -> str:
 def _children(pid: int) -> list[int]:
     out: list[int] = []
     for task in Path(f"/proc/{pid}/task").glob("*"):
-        try:
+        with contextlib.suppress(OSError):
             out += [int(x) for x in (task / "children").read_text().split()]
-        except OSError:
-            pass
     return out
 
 
@@ -74,6 +73,7 @@ def main() -> int:
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     threads: dict[int, tuple[str, float]] = {}  # simhost tid -> (kind, last cpu)
     companions: dict[int, float] = {}  # pid -> last cpu
+    comp_threads: dict[tuple[int, int], tuple[str, float]] = {}  # (pid, tid) -> (kind, cpu)
     while proc.poll() is None:
         for task in Path(f"/proc/{proc.pid}/task").glob("*"):
             cpu = _cpu_s(task / "stat")
@@ -83,10 +83,20 @@ def main() -> int:
                 threads[tid] = (kind, cpu)
         for pid in _children(proc.pid):
             cpu = _cpu_s(Path(f"/proc/{pid}/stat"))
-            if cpu is not None and "companion" in Path(f"/proc/{pid}/cmdline").read_bytes().decode(
-                errors="replace"
-            ):
-                companions[pid] = cpu
+            try:
+                cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace")
+            except OSError:
+                continue
+            if cpu is None or "companion" not in cmdline:
+                continue
+            companions[pid] = cpu
+            for task in Path(f"/proc/{pid}/task").glob("*"):
+                tcpu = _cpu_s(task / "stat")
+                if tcpu is not None:
+                    key = (pid, int(task.name))
+                    kind = comp_threads[key][0] if key in comp_threads else None
+                    kind = kind or _thread_kind(_comm(task / "comm"))
+                    comp_threads[key] = (kind, tcpu)
         time.sleep(a.sample_s)
     wall_s = time.monotonic() - t0
     output = proc.stdout.read().decode(errors="replace") if proc.stdout else ""
@@ -131,6 +141,12 @@ def main() -> int:
     for kind, cpu in sorted(by_kind.items(), key=lambda kv: -kv[1]):
         if cpu >= 0.05:
             print(f"    simhost {kind:<22} {cpu:6.1f} s")
+    comp_kind: dict[str, float] = defaultdict(float)
+    for kind, cpu in comp_threads.values():
+        comp_kind[kind] += cpu
+    for kind, cpu in sorted(comp_kind.items(), key=lambda kv: -kv[1]):
+        if cpu >= 0.05:
+            print(f"    companions {kind:<19} {cpu:6.1f} s")
     print(
         f"  final max error {live.get('final_max_error_m', float('nan')):.3g} m, "
         f"max live vs planned {live.get('max_live_vs_planned_m', float('nan')):.3g} m"

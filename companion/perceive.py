@@ -32,12 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from companion.localization import (
-    DEFAULT_DEVIATION_M,
-    identify_by_consistency,
-    locate_in_formation,
-)
-from companion.localization import identify as identify_hierarchical
+from companion.localization import DEFAULT_DEVIATION_M, locate_in_formation
 from companion.peje import angle_emitters
 from protocol.geometry import Formation, wrap_2pi
 from protocol.messages import BearingObservation, RoundAnnouncement
@@ -135,7 +130,12 @@ def identify_tracks(
     """
     if not unknown:
         return {}, {"method": "given"}
-    fn = identify_by_consistency if method == "consistency" else identify_hierarchical
+    # imported here: identification needs scipy (0.4 s), which a round with every number given
+    # never needs (see companion.localization)
+    if method == "consistency":
+        from companion.localization import identify_by_consistency as fn
+    else:
+        from companion.localization import identify as fn
     try:
         ident = fn(
             uav,
