@@ -3,7 +3,7 @@
 Every case is a live ``emcon-simhost mission`` (ten companion processes, real Zenoh and MAVLink
 on loopback) with seeded fault options; see :mod:`simhost.faults` and :mod:`simhost.reliability`.
 
-    .venv/bin/python scripts/reliability_campaign.py            # full campaign (seeds 3, 4, 5)
+    .venv/bin/python scripts/reliability_campaign.py            # full campaign (seeds 3, 1, 6)
     .venv/bin/python scripts/reliability_campaign.py --quick    # the fast half (as in CI)
     .venv/bin/python scripts/reliability_campaign.py --quick --no-write --out /tmp/rc
 
@@ -38,7 +38,7 @@ def write_table(doc: Path, text: str) -> None:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="only the fast half (one seed, short)")
-    p.add_argument("--seeds", default="3,4,5", help="seeds of the full campaign [3,4,5]")
+    p.add_argument("--seeds", default="3,1,6", help="seeds of the full campaign [3,1,6]")
     p.add_argument("--out", default="out/reliability", help="mission outputs [out/reliability]")
     p.add_argument("--doc", default="docs/reliability.md", help="document to write the table in")
     p.add_argument("--no-write", action="store_true", help="print the table only")

@@ -455,6 +455,7 @@ class ZenohFuzzer:
     """A third Zenoh session that puts malformed payloads on a run's keys."""
 
     def __init__(self, endpoint: str, run: str, n_drones: int, seed: int) -> None:
+
         from protocol import zenoh_session
 
         self.run = run
@@ -465,6 +466,8 @@ class ZenohFuzzer:
         self._valid = {k: _valid_examples(run, k) for k in range(n_drones)}
 
     def burst(self, per_key: int, status_uavs: Sequence[int] | None = None) -> None:
+        import zenoh
+
         from protocol import keys
 
         targets: list[tuple[str, str, bytes]] = [
@@ -481,7 +484,7 @@ class ZenohFuzzer:
                 if p is None:
                     self.counters["skipped_still_valid"] += 1
                     continue
-                self.session.put(key, p)
+                self.session.put(key, p, congestion_control=zenoh.CongestionControl.BLOCK)
                 sent += 1
                 self.counters[f"sent_{kind}"] += 1
                 if kind == "bearings":
