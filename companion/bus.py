@@ -52,6 +52,7 @@ class Bus:
         self._entities: list[object] = []
         self._status_pub: zenoh.Publisher | None = None
         self._token: zenoh.LivelinessToken | None = None
+        self._queriers: dict[float, zenoh.Querier] = {}  # probe timeout (s) -> querier
         self._connect = connect
         self._config_file = config_file
 
@@ -83,17 +84,28 @@ class Bus:
         if pub is not None:
             pub.put(encode(status))
 
+    def _querier(self, s: zenoh.Session, timeout_s: float) -> zenoh.Querier:
+        """The probe querier (declared once per timeout: a probe round makes hundreds of gets).
+
+        Consolidation off: the one queryable's reply is handed over as soon as it arrives,
+        not held until the query's final message."""
+        q = self._queriers.get(timeout_s)
+        if q is None:
+            q = s.declare_querier(
+                keys.probe_key(self.run, self.uav),
+                consolidation=zenoh.ConsolidationMode.NONE,
+                timeout=timeout_s,
+            )
+            self._queriers[timeout_s] = q
+        return q
+
     def probe(self, request: ProbeRequest, timeout_s: float) -> bytes:
         """One probe get; the first OK reply's payload. Raises :class:`ProbeFailed`."""
         s = self._session
         if s is None:
             raise ProbeFailed("session closed")
         try:
-            replies = s.get(
-                keys.probe_key(self.run, self.uav),
-                payload=encode(request),
-                timeout=timeout_s,
-            )
+            replies = self._querier(s, timeout_s).get(payload=encode(request))
             for reply in replies:
                 if reply.ok is not None:
                     return reply.ok.payload.to_bytes()
@@ -116,4 +128,8 @@ class Bus:
         if self._token is not None:
             with contextlib.suppress(Exception):
                 self._token.undeclare()
+        queriers, self._queriers = self._queriers, {}
+        for q in queriers.values():
+            with contextlib.suppress(Exception):
+                q.undeclare()
         s.close()

@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 
 from companion.localization import DEFAULT_DEVIATION_M, locate_in_formation
 from companion.peje import angle_emitters
-from protocol.geometry import Formation, wrap_2pi
+from protocol.geometry import TWO_PI, Formation
 from protocol.messages import BearingObservation, RoundAnnouncement
 
 FloatArray = NDArray[np.float64]
@@ -75,9 +75,18 @@ class Perception:
 
 
 def alphas(bearings_by_emitter: dict[int, float], emitters: tuple[int, ...]) -> FloatArray:
-    """``alpha_j = wrap_2pi(b_j - b_0)`` for j in ``emitters`` (FY00's bearing is the reference)."""
-    b0 = bearings_by_emitter[0]
-    return wrap_2pi(np.array([bearings_by_emitter[j] - b0 for j in emitters], dtype=float))
+    """``alpha_j = wrap_2pi(b_j - b_0)`` for j in ``emitters`` (FY00's bearing is the reference).
+
+    Computed in Python floats (a probe round takes hundreds of these): ``x % 2π`` is the same
+    floored remainder as numpy's ``np.mod`` (fmod, then the divisor added to a remainder of the
+    other sign), and a result of exactly 2π folds to 0 as in :func:`wrap_2pi`: bit-identical.
+    """
+    b0 = float(bearings_by_emitter[0])
+    out = []
+    for j in emitters:
+        a = (float(bearings_by_emitter[j]) - b0) % TWO_PI
+        out.append(0.0 if a >= TWO_PI else a)
+    return np.array(out, dtype=float)
 
 
 def _fit(

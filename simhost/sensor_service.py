@@ -11,17 +11,17 @@
   listen this round, or a target the vehicle never reaches are answered with an error reply and
   counted.
 
-A probe whose target the vehicle already holds (the usual case: the companion sends the target
-over MAVLink before it asks) is answered in the queryable callback itself; any other is handed to
-that drone's worker thread, which waits for the vehicle, so a slow vehicle never stalls another
-drone's probes nor the session's callbacks.
+Probe queries are answered in the queryable callback, which zenoh-python runs on a dispatch thread
+of its own per drone (a callback handler each), so a slow vehicle never stalls another drone's
+probes nor the session's network threads. A query that arrives before its vehicle has applied the
+target (about half of them in a mission: it overtakes the MAVLink packet) waits on the vehicle
+there, counted as ``probes_waited_for_vehicle``.
 """
 
 from __future__ import annotations
 
 import contextlib
 import logging
-import queue
 import threading
 import time
 from collections import Counter
@@ -90,8 +90,6 @@ class SensorService:
         self.probes_per_uav: Counter[int] = Counter()
         self._publishers: dict[int, Any] = {}
         self._queryables: list[Any] = []
-        self._queues: dict[int, queue.Queue[Any]] = {}
-        self._workers: list[threading.Thread] = []
         self._closed = False
 
     # ---- lifecycle -------------------------------------------------------------------------
@@ -101,15 +99,8 @@ class SensorService:
             self._publishers[k] = self._session.declare_publisher(
                 keys.bearings_key(self._run, k), encoding=zenoh.Encoding.APPLICATION_JSON
             )
-            q: queue.Queue[Any] = queue.Queue()
-            self._queues[k] = q
-            worker = threading.Thread(
-                target=self._probe_worker, args=(k, q), name=f"probe-{k}", daemon=True
-            )
-            worker.start()
-            self._workers.append(worker)
             self._queryables.append(
-                self._session.declare_queryable(keys.probe_key(self._run, k), self._on_query(k, q))
+                self._session.declare_queryable(keys.probe_key(self._run, k), self._on_query(k))
             )
 
     def close(self) -> None:
@@ -119,10 +110,6 @@ class SensorService:
         for qa in self._queryables:
             with contextlib.suppress(Exception):  # the session may be closed already
                 qa.undeclare()
-        for q in self._queues.values():
-            q.put(None)
-        for w in self._workers:
-            w.join(timeout=self._probe_timeout_s + 1.0)
         for pub in self._publishers.values():
             with contextlib.suppress(Exception):
                 pub.undeclare()
@@ -205,43 +192,18 @@ class SensorService:
 
     # ---- probes ----------------------------------------------------------------------------
 
-    def _on_query(self, k: int, q: queue.Queue[Any]) -> Callable[[Any], None]:
-        """The queryable callback of drone ``k``: check the request, and answer it at once when
-        the vehicle already holds the target (the usual case: the companion sends the target over
-        MAVLink before it asks); otherwise hand it to the drone's worker, which waits for the
-        vehicle. Answering in the callback saves a thread hand-off per probe."""
+    def _on_query(self, k: int) -> Callable[[Any], None]:
+        """The queryable callback of drone ``k``: check, wait for the vehicle, answer.
+
+        zenoh-python runs each Python callback handler on its own dispatch thread (the default
+        ``indirect`` handlers), so this callback may block while drone ``k``'s vehicle applies
+        the target: it delays only drone ``k``'s next query (which its companion sends only after
+        this reply), never another drone's probes nor the session's network threads."""
 
         def on_query(query: Any) -> None:
-            handed = False
             try:
-                req = self._check_probe(k, query)
-                if req is None:
-                    return
-                if self._vehicles[k].wait_for_target(tuple(req.target_ned), 0.0):
-                    self._reply_probe(k, query, req)
-                    return
-                q.put((query, req))
-                handed = True
+                self._answer_probe(k, query)
             except Exception as exc:  # never let one bad query escape into Zenoh
-                self._count("probe_errors")
-                log.exception("probe for uav %d failed", k)
-                self._reply_err(query, f"sensor error: {exc}")
-            finally:
-                if not handed:
-                    with contextlib.suppress(Exception):
-                        query.drop()
-
-        return on_query
-
-    def _probe_worker(self, k: int, q: queue.Queue[Any]) -> None:
-        while True:
-            item = q.get()
-            if item is None:
-                return
-            query, req = item
-            try:
-                self._finish_probe(k, query, req)
-            except Exception as exc:  # never let one bad query end the worker
                 self._count("probe_errors")
                 log.exception("probe for uav %d failed", k)
                 self._reply_err(query, f"sensor error: {exc}")
@@ -249,8 +211,10 @@ class SensorService:
                 with contextlib.suppress(Exception):
                     query.drop()
 
+        return on_query
+
     def _count(self, name: str, n: int = 1) -> None:
-        # probes are answered on Zenoh's threads and on the workers: keep the counts exact
+        # probes are answered on one Zenoh dispatch thread per drone: keep the counts exact
         with self._count_lock:
             self.counters[name] += n
 
@@ -314,14 +278,18 @@ class SensorService:
     def _finish_probe(self, k: int, query: Any, req: ProbeRequest) -> None:
         """Wait until vehicle ``k`` holds the request's target, then answer."""
         vehicle = self._vehicles[k]
-        if not vehicle.wait_for_target(tuple(req.target_ned), self._probe_timeout_s):
-            self._reject(
-                query,
-                "target_not_reached",
-                f"uav {k} did not reach target {req.target_ned} within {self._probe_timeout_s} s",
-                uav=k,
-            )
-            return
+        target = tuple(req.target_ned)
+        if not vehicle.wait_for_target(target, 0.0):  # the query overtook the MAVLink target
+            self._count("probes_waited_for_vehicle")
+            if not vehicle.wait_for_target(target, self._probe_timeout_s):
+                self._reject(
+                    query,
+                    "target_not_reached",
+                    f"uav {k} did not reach target {req.target_ned} within "
+                    f"{self._probe_timeout_s} s",
+                    uav=k,
+                )
+                return
         self._reply_probe(k, query, req)
 
     def _reply_probe(self, k: int, query: Any, req: ProbeRequest) -> None:

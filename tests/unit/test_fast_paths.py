@@ -7,6 +7,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -18,8 +20,9 @@ from companion.peje import (
     predict_targets_batch,
 )
 from companion.peje import predict as predict_mod
+from companion.perceive import alphas
 from protocol.errors import ProtocolError
-from protocol.geometry import PAPER_FORMATION, Formation
+from protocol.geometry import PAPER_FORMATION, TWO_PI, Formation, wrap_2pi
 from protocol.messages import MAX_ABS_BEARING_RAD, Bearing, BearingObservation, decode, encode
 
 pytestmark = pytest.mark.unit
@@ -169,3 +172,18 @@ def test_unknown_and_duplicate_top_level_keys_are_still_named() -> None:
     with pytest.raises(ProtocolError) as info:
         decode(good[:-1] + b',"seq":2}', BearingObservation)
     assert info.value.field == "seq" and "duplicate" in info.value.reason
+
+
+def test_perceive_alphas_are_bit_identical_to_wrap_2pi() -> None:
+    rng = np.random.default_rng(5)
+    edge = [0.0, -0.0, 1e-300, -1e-300, -1e-17, TWO_PI, -TWO_PI, 2 * TWO_PI, math.pi, -math.pi]
+    for trial in range(2000):
+        n = int(rng.integers(1, 6))
+        b = rng.uniform(-4 * math.pi, 4 * math.pi, size=n + 1).tolist()
+        if trial % 4 == 0:  # differences that land on or next to a multiple of 2π
+            b[1] = b[0] + edge[trial // 4 % len(edge)]
+        by_emitter = {e: b[i] for i, e in enumerate(range(n + 1))}
+        emitters = tuple(range(1, n + 1))
+        want = wrap_2pi(np.array([by_emitter[j] - by_emitter[0] for j in emitters], dtype=float))
+        got = alphas(by_emitter, emitters)
+        assert got.view(np.int64).tolist() == want.view(np.int64).tolist()
