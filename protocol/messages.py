@@ -402,9 +402,13 @@ def to_obj(msg: Message) -> dict[str, Any]:
     return obj
 
 
+# json.dumps(obj, **kw) builds an encoder per call; one shared encoder writes the same bytes.
+_ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
+
+
 def encode(msg: Message) -> bytes:
     """UTF-8 JSON of a (valid) message; raises ProtocolError if it would exceed the size limit."""
-    data = json.dumps(to_obj(msg), separators=(",", ":"), allow_nan=False).encode()
+    data = _ENCODER.encode(to_obj(msg)).encode()
     if len(data) > MAX_PAYLOAD_BYTES:
         raise ProtocolError("payload", f"larger than {MAX_PAYLOAD_BYTES} bytes", len(data))
     return data

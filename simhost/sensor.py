@@ -123,11 +123,13 @@ class SensorModel:
                 f"receiver {receiver} emits in round {tracks.round}; it cannot listen"
             )
         p = np.asarray(receiver_xy, dtype=float)
-        if p.shape != (2,) or not np.all(np.isfinite(p)):
+        if p.shape != (2,):
+            raise SensorError(f"receiver {receiver} position must be 2 finite numbers, got {p!r}")
+        px, py = float(p[0]), float(p[1])
+        if not (math.isfinite(px) and math.isfinite(py)):
             raise SensorError(f"receiver {receiver} position must be 2 finite numbers, got {p!r}")
         rng = np.random.default_rng([self.seed, int(tracks.round), int(receiver), int(seq)])
         offset_rad = float(rng.uniform(0.0, TWO_PI)) if self.random_heading else 0.0
-        px, py = float(p[0]), float(p[1])
         readings: list[Reading] = []
         for track, emitter in enumerate(tracks.emitters_by_track):
             if emitter not in emitter_xy:
