@@ -21,6 +21,7 @@ from pathlib import Path
 from companion.daemon import Companion, CompanionConfig
 from companion.logs import LEVELS, JsonLogger
 from companion.peje import SearchParams
+from companion.round_logic import DEFAULT_MAX_OFFSET_M
 from protocol.geometry import Formation
 from protocol.mavlink import load_signing_key
 
@@ -54,7 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--max-offset-m",
         type=float,
-        default=40.0,
+        default=DEFAULT_MAX_OFFSET_M,
         help="refuse targets farther than this from the start point (m)",
     )
     p.add_argument("--formation-radius-m", type=float, default=100.0)

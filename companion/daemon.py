@@ -45,6 +45,7 @@ from companion.perceive import (
     locate_self,
 )
 from companion.round_logic import (
+    DEFAULT_MAX_OFFSET_M,
     RefusedTarget,
     Role,
     RoundBook,
@@ -91,7 +92,7 @@ class CompanionConfig:
     )
     formation: Formation = field(default_factory=Formation)
     search: SearchParams = field(default_factory=SearchParams)
-    max_offset_m: float = 40.0
+    max_offset_m: float = DEFAULT_MAX_OFFSET_M
     altitude_m: float | None = None  # None: keep the altitude the vehicle has when it becomes ready
     signing_key: bytes | None = None
     zenoh_config: Path | None = None

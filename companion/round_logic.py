@@ -18,6 +18,9 @@ import math
 from dataclasses import dataclass, field
 from enum import Enum
 
+import numpy as np
+from numpy.typing import NDArray
+
 from protocol.messages import BearingObservation, ProbeRequest, RoundAnnouncement
 
 
@@ -173,6 +176,24 @@ class RefusedTarget(ValueError):
         self.target = target
         self.why = why
         super().__init__(f"refusing target {target!r}: {why}")
+
+
+DEFAULT_MAX_OFFSET_M = 40.0
+"""Default ``--max-offset-m``: the farthest a companion sends its vehicle from its start point."""
+
+
+def hold_refused(
+    target_local_xy: NDArray[np.float64],
+    current_local_xy: NDArray[np.float64],
+    max_offset_m: float = DEFAULT_MAX_OFFSET_M,
+) -> NDArray[np.float64]:
+    """Batched :func:`check_target` as the planner simulates it: rows (..., 2) whose target is
+    not finite or lies beyond ``max_offset_m`` of the start point keep ``current_local_xy``
+    (a companion refuses such a target and holds)."""
+    t = np.asarray(target_local_xy, dtype=float)
+    with np.errstate(invalid="ignore", over="ignore"):
+        ok = np.all(np.isfinite(t), axis=-1) & (np.hypot(t[..., 0], t[..., 1]) <= max_offset_m)
+    return np.where(ok[..., None], t, np.asarray(current_local_xy, dtype=float))
 
 
 def check_target(local_xy: tuple[float, float], down_m: float, max_offset_m: float) -> None:

@@ -85,11 +85,15 @@ def predict_targets_batch(
     emitters_desired_xy: ArrayLike,
     receiver_desired_xy: ArrayLike,
     iterations: int = GN_ITERATIONS,
+    *,
+    strict: bool = True,
 ) -> tuple[FloatArray, FloatArray]:
     """Batched predict step. Shapes: current (B, 2), measured/desired/weights (B, E),
     fy00 (B, 2), emitters (B, E, 2), receiver desired (B, 2).
 
-    Returns ``(target_local_xy (B, 2), position_estimate_xy (B, 2))``.
+    Returns ``(target_local_xy (B, 2), position_estimate_xy (B, 2))``. A non-finite target raises
+    :class:`DegenerateGeometry`; with ``strict=False`` it is returned as is, for a caller that
+    gates rows itself (the planner, which holds such a receiver as a companion would).
     """
     des_xy = np.asarray(receiver_desired_xy, dtype=float)
     meas = np.asarray(measured_alpha_rad, dtype=float)
@@ -105,8 +109,9 @@ def predict_targets_batch(
         p_tgt = gauss_newton_fix(
             goal, fy00_desired_xy, emitters_desired_xy, weights, des_xy, iterations
         )
-    target = np.asarray(current_local_xy, dtype=float) + (p_tgt - p_hat)
-    if not np.all(np.isfinite(target)):
+    with np.errstate(invalid="ignore", over="ignore"):
+        target = np.asarray(current_local_xy, dtype=float) + (p_tgt - p_hat)
+    if strict and not np.all(np.isfinite(target)):
         raise DegenerateGeometry(f"predict step produced non-finite target {target!r}")
     return target, p_hat
 

@@ -18,6 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 from companion.peje.adns import adns_round, float32_quantize
 from companion.peje.params import SearchParams
 from companion.peje.predict import predict_targets_batch
+from companion.round_logic import hold_refused
 from protocol.geometry import Formation
 from simhost.planner.encoding import GeneTable, gene_table
 
@@ -94,8 +95,18 @@ def simulate_round_batch(
         measured = np.where(measured < 0, measured + 2 * np.pi, measured)
         des_xy = table.formation.all_desired_xy()
         new, _ = predict_targets_batch(
-            center, measured, desired, weights, des_xy[0][None], des_xy[slots], des_xy[ki]
+            center,
+            measured,
+            desired,
+            weights,
+            des_xy[0][None],
+            des_xy[slots],
+            des_xy[ki],
+            strict=False,
         )
+        # A companion refuses a non-finite target or one beyond --max-offset-m and holds: the
+        # plan does the same, so a diverging schedule scores badly instead of breaking the plan.
+        new = hold_refused(new, center)
         if quantize is not None:
             new = quantize(new)
     out[ci, ki] = new

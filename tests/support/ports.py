@@ -24,7 +24,7 @@ def free_port() -> int:
 
 
 def free_base_port(count: int, stride: int = 10, low: int = 20000, high: int = 60000) -> int:
-    """A base port B such that B + stride*i is free for i in range(count) (simhost vehicle ports)."""
+    """A base port B with B + stride*i free for every i in range(count) (simhost vehicles)."""
     rnd = random.Random()
     for _ in range(500):
         base = rnd.randrange(low, high - stride * count)
