@@ -7,6 +7,11 @@ announces itself, waits for the companion's ``busy`` status, then publishes the 
 with the emitters randomly displaced by up to ``--jitter-m``, so every round asks for a new
 target) and times until the vehicle holds a new target.
 
+Two clocks stop: ``applied``, when the vehicle's MAVLink server thread applies the new target (the
+target received on the MAVLink side: the figure of merit), and ``seen``, when the benchmark's
+main thread, waiting on the vehicle, wakes up (adds that thread's wake-up, which on a loaded
+machine is itself a scheduling delay of the measuring process).
+
     .venv/bin/python benchmarks/companion_latency.py [--rounds 1000] [--hide-ids]
 """
 
@@ -59,6 +64,15 @@ def main() -> int:
     v = SimVehicle(UAV, F.desired_xy(UAV) + np.array([3.0, -2.0]), altitude_m=10.0)
     v.set_mode(4)
     v.arm()
+    applied: list[tuple[float, tuple[float, float, float] | None]] = []
+    apply_target = v.apply_target
+
+    def timed_apply(*args: object, **kw: object) -> str:
+        outcome = apply_target(*args, **kw)  # type: ignore[arg-type]
+        applied.append((time.perf_counter(), v.target_ned))
+        return outcome
+
+    v.apply_target = timed_apply  # type: ignore[method-assign]
     srv = VehicleServer(v, free_port())
     srv.start()
     statuses: list[CompanionStatus] = []
@@ -105,6 +119,7 @@ def main() -> int:
     rng = np.random.default_rng(a.seed)
     model = SensorModel(seed=a.seed, hide_emitter_ids=a.hide_ids)
     lat: list[float] = []
+    lat_seen: list[float] = []
     held: list[str] = []
     try:
         wait_status(lambda s: s.state == "idle", 20.0)
@@ -134,9 +149,14 @@ def main() -> int:
             t1 = time.perf_counter()
             st = wait_status(lambda s, r=r: s.round == r and s.state != "busy")
             if moved:
-                lat.append(t1 - t0)
+                # the first application of the new target after the put (the companion also
+                # re-sends its current target at 4 Hz)
+                t_app = next(t for t, tgt in applied if t >= t0 and tgt != prev)
+                lat.append(t_app - t0)
+                lat_seen.append(t1 - t0)
             else:
                 held.append(st.state)
+            applied.clear()
     finally:
         proc.send_signal(signal.SIGTERM)
         try:
@@ -148,17 +168,19 @@ def main() -> int:
         router.close()
         srv.close()
     ms = np.array(lat) * 1e3
+    seen = np.array(lat_seen) * 1e3
     print(
         f"companion latency, predict mode, ids {'withheld' if a.hide_ids else 'given'}, "
         f"{len(ms)} rounds: observation put -> target applied by the vehicle"
     )
-    print(
-        f"  p50 {np.percentile(ms, 50):.3f} ms   p90 {np.percentile(ms, 90):.3f} ms   "
-        f"p99 {np.percentile(ms, 99):.3f} ms   max {ms.max():.3f} ms   mean {ms.mean():.3f} ms"
-    )
+    for name, x in (("applied", ms), ("seen   ", seen)):
+        print(
+            f"  {name} p50 {np.percentile(x, 50):.3f} ms   p90 {np.percentile(x, 90):.3f} ms   "
+            f"p99 {np.percentile(x, 99):.3f} ms   max {x.max():.3f} ms   mean {x.mean():.3f} ms"
+        )
     if held:
         print(f"  rounds without a new target: {len(held)} ({sorted(set(held))})")
-    print(f"  target p99 < 5 ms: {'met' if np.percentile(ms, 99) < 5.0 else 'NOT met'}")
+    print(f"  target p99 < 5 ms (applied): {'met' if np.percentile(ms, 99) < 5.0 else 'NOT met'}")
     return 0
 
 
