@@ -107,6 +107,9 @@ def test_malformed_foreign_stale_and_duplicate_input_is_counted(
     w.obs_pub.put(encode(foreign))
     time.sleep(0.3)
     w.round_pub.put(encode(ann))
+    # The two publishers race; wait until the announcement is taken so the observation is not
+    # held as "early" (a held-back observation is used later, not rejected).
+    w.wait_status(lambda s: s.round == 5 and s.state == "busy")
     w.obs_pub.put(encode(obs))
     first = w.wait_status(lambda s: s.round == 5 and s.state == "done")
     # replays: duplicate announcement and observation, then an older round
@@ -130,8 +133,9 @@ def test_malformed_foreign_stale_and_duplicate_input_is_counted(
     c = st.counters
     assert cp.proc.poll() is None, "the daemon died"
     # every mutated payload is a rejection of some kind; none is lost or crashes the daemon
-    total = c["malformed"] + c["foreign"] + c["stale"] + c["duplicate"] + c["early"]
+    total = c["malformed"] + c["foreign"] + c["stale"] + c["duplicate"]
     assert total == n_malformed_expected + 2 + 2 + 3, c
+    assert c["early"] == 0, c
     assert c["rounds_done"] == 1 and first.target_ned is not None
     assert st.last_error
     # it still works afterwards
