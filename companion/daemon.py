@@ -396,6 +396,7 @@ class Companion:
         self._tick()
         if not self._ready or self.current_local_xy is None or self.down_m is None:
             self.counters["rounds_not_ready"] += 1
+            self.book.release(ann.round)  # a re-send of this round is taken once ready
             state, why = self._ready_state
             self._publish(round=ann.round, state=state, detail=f"round {ann.round} skipped: {why}")
             self.log.warning("round_skipped", round=ann.round, state=state, why=why)

@@ -130,6 +130,11 @@ class RoundBook:
         self.observed.add(obs.round)
         return Verdict.ok()
 
+    def release(self, round_: int) -> None:
+        """Forget that round ``round_``'s observation was used (the round was skipped, e.g. the
+        vehicle was not ready), so a re-sent observation of that round is taken."""
+        self.observed.discard(round_)
+
     def take_early(self) -> BearingObservation | None:
         """The buffered observation if it belongs to the current round (then cleared)."""
         obs = self.early

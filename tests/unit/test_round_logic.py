@@ -120,3 +120,18 @@ def test_target_gate() -> None:
 def test_frames() -> None:
     assert target_ned((1.0, 2.0), -10.0) == (2.0, 1.0, -10.0)
     assert local_xy_of_ned((2.0, 1.0, -10.0)) == (1.0, 2.0)
+
+
+def test_a_released_round_takes_a_resent_observation() -> None:
+    from companion.round_logic import RoundBook
+    from protocol.messages import Bearing, BearingObservation, RoundAnnouncement
+
+    book = RoundBook("r", 3, 10)
+    ann = RoundAnnouncement("r", 2, (0, 1, 5), (3,), "predict", 2, 5.0)
+    assert book.on_announcement(ann).accept
+    bearings = (Bearing(0, 0, 0.1), Bearing(1, 1, 0.7), Bearing(2, 5, 1.9))
+    obs = BearingObservation(3, 2, 0, 1.0, bearings)
+    assert book.on_observation(obs).accept
+    assert book.on_observation(obs).counter == "duplicate"
+    book.release(2)
+    assert book.on_observation(obs).accept
