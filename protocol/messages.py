@@ -406,9 +406,27 @@ def to_obj(msg: Message) -> dict[str, Any]:
 _ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
 
 
+def _observation_json(msg: BearingObservation) -> str:
+    """What ``_ENCODER.encode(to_obj(msg))`` writes for a (validated) observation, built directly:
+    the JSON encoder writes ints with ``int.__repr__`` and finite floats with ``float.__repr__``,
+    and a valid message holds only those (the sensor sends one per probe)."""
+    bearings = ",".join(
+        f'{{"track":{b.track!r},"emitter":{"null" if b.emitter is None else repr(b.emitter)},'
+        f'"bearing_rad":{b.bearing_rad!r}}}'
+        for b in msg.bearings
+    )
+    return (
+        f'{{"schema":{SCHEMA_VERSION!r},"type":"BearingObservation","receiver":{msg.receiver!r},'
+        f'"round":{msg.round!r},"seq":{msg.seq!r},"t_s":{msg.t_s!r},"bearings":[{bearings}]}}'
+    )
+
+
 def encode(msg: Message) -> bytes:
     """UTF-8 JSON of a (valid) message; raises ProtocolError if it would exceed the size limit."""
-    data = _ENCODER.encode(to_obj(msg)).encode()
+    if type(msg) is BearingObservation:
+        data = _observation_json(msg).encode()
+    else:
+        data = _ENCODER.encode(to_obj(msg)).encode()
     if len(data) > MAX_PAYLOAD_BYTES:
         raise ProtocolError("payload", f"larger than {MAX_PAYLOAD_BYTES} bytes", len(data))
     return data

@@ -21,6 +21,7 @@ from companion.peje import (
 )
 from companion.peje import predict as predict_mod
 from companion.perceive import alphas
+from protocol import messages
 from protocol.errors import ProtocolError
 from protocol.geometry import PAPER_FORMATION, TWO_PI, Formation, wrap_2pi
 from protocol.messages import MAX_ABS_BEARING_RAD, Bearing, BearingObservation, decode, encode
@@ -187,3 +188,26 @@ def test_perceive_alphas_are_bit_identical_to_wrap_2pi() -> None:
         want = wrap_2pi(np.array([by_emitter[j] - by_emitter[0] for j in emitters], dtype=float))
         got = alphas(by_emitter, emitters)
         assert got.view(np.int64).tolist() == want.view(np.int64).tolist()
+
+
+def test_observation_encoding_is_byte_identical_to_the_generic_encoder() -> None:
+    rng = np.random.default_rng(17)
+    for i in range(1000):
+        n = int(rng.integers(2, 17))
+        tracks = rng.permutation(256)[:n]
+        emitters = rng.permutation(255)[:n]
+        receiver = int(rng.integers(0, 255))
+        bearings = tuple(
+            Bearing(
+                int(t),
+                None if (rng.random() < 0.3 or e == receiver) else int(e),
+                float(rng.uniform(-MAX_ABS_BEARING_RAD, MAX_ABS_BEARING_RAD))
+                if i % 3
+                else int(rng.integers(-12, 13)),
+            )
+            for t, e in zip(tracks, emitters, strict=True)
+        )
+        t_s = float(rng.uniform(-1e12, 1e12)) if i % 2 else int(rng.integers(0, 10**6))
+        obs = BearingObservation(receiver, int(rng.integers(0, 2**31)), i, t_s, bearings)
+        assert encode(obs) == messages._ENCODER.encode(messages.to_obj(obs)).encode()
+        assert decode(encode(obs), BearingObservation) == obs
