@@ -43,8 +43,9 @@ def test_config_file_client_and_router(tmp_path) -> None:
         client = box["s"]
         other = zenoh_session.open_client(ep)
         seen = threading.Event()
+        # history=True: the token may reach the router before this subscription does
         sub = other.liveliness().declare_subscriber(
-            keys.alive_selector("cfg"), lambda s: seen.set()
+            keys.alive_selector("cfg"), lambda s: seen.set(), history=True
         )
         token = client.liveliness().declare_token(keys.alive_key("cfg", 2))
         assert seen.wait(5)
