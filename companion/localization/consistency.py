@@ -31,6 +31,7 @@ from companion.localization.identification import (
     alpha_noise_std,
     observation_from_alphas,
     observation_from_bearings,
+    shared_labels,
 )
 from companion.localization.locate import solve_batch
 from protocol.geometry import PAPER_FORMATION, Formation
@@ -161,16 +162,11 @@ def identify_consistent(
             candidates=(),
             reason=f"no labelling fits within {deviation_m} m and the stated noise",
         )
-    common = []
-    for i, t in enumerate(tracks):
-        values = {c.labels[i][1] for c in survivors}
-        if len(values) == 1:
-            common.append((t, values.pop()))
     return Identification(
         status="ambiguous",
         method="consistency",
         receiver=y,
-        labels=tuple(common),
+        labels=shared_labels(tracks, survivors),
         position_xy=None,
         used_tracks=tuple(tracks),
         candidates=tuple(survivors),

@@ -35,6 +35,7 @@ from companion.localization.identification import (
     alpha_noise_std,
     observation_from_alphas,
     observation_from_bearings,
+    shared_labels,
 )
 from companion.localization.trilateration import trilaterate
 from protocol.geometry import PAPER_FORMATION, Formation, bearing_angle, polar_to_xy, wrap_pi
@@ -159,16 +160,11 @@ def identify_hierarchical(
         out.append(
             Candidate(tuple(zip((t for t, _ in tracks), combo, strict=True)), xy, None, dist)
         )
-    common = []
-    for i, (t, _) in enumerate(tracks):
-        values = {c.labels[i][1] for c in out}
-        if len(values) == 1:
-            common.append((t, values.pop()))
     return Identification(
         status="ambiguous",
         method="hierarchical",
         receiver=y,
-        labels=tuple(common),
+        labels=shared_labels([t for t, _ in tracks], out),
         position_xy=None,
         used_tracks=tuple(t for t, _ in tracks),
         candidates=tuple(out),

@@ -126,6 +126,19 @@ def observation_from_bearings(
     return observation_from_alphas(formation, receiver, float(wrap_2pi(b1 - b0)), alphas)
 
 
+def shared_labels(
+    tracks: tuple[int, ...] | list[int], candidates: tuple[Candidate, ...] | list[Candidate]
+) -> tuple[tuple[int, int], ...]:
+    """The ``(track, emitter)`` labels every candidate agrees on (``candidates[i].labels`` are in
+    ``tracks`` order): what an ambiguous identification still settles."""
+    common = []
+    for i, t in enumerate(tracks):
+        values = {c.labels[i][1] for c in candidates}
+        if len(values) == 1:
+            common.append((t, values.pop()))
+    return tuple(common)
+
+
 def alpha_noise_std(noise_std_rad: float) -> float:
     """Std of a bearing *angle* (difference of two bearings) for a per-bearing noise std."""
     if not (math.isfinite(noise_std_rad) and noise_std_rad >= 0):
