@@ -49,6 +49,7 @@ class MissionConfig:
     miss_probability: float = 0.0
     hide_emitter_ids: bool = False
     signing: bool = False
+    secure_zenoh: bool = False
     spawn: bool = True
     base_port: int = DEFAULT_BASE_PORT
     out_dir: str = "out/mission"
@@ -231,9 +232,13 @@ def _stop_children(children: list[subprocess.Popen[bytes]], timeout_s: float = 5
 # ---- the mission -------------------------------------------------------------------------------
 
 
-def _zenoh_session(cfg: MissionConfig, router: Any = None) -> tuple[Any, str]:
+def _zenoh_session(
+    cfg: MissionConfig, router: Any = None, secure_router_config: Path | None = None
+) -> tuple[Any, str]:
     """Open the simhost's session: the embedded router, or a client of ``cfg.router`` (or of
-    ``router``, an ``emcon-simhost router`` child process the mission runs itself)."""
+    ``router``, an ``emcon-simhost router`` child process the mission runs itself).
+    ``secure_router_config`` (``--secure-zenoh``) is the embedded router's config file with
+    user/password authentication and the per-companion access control."""
     from protocol import zenoh_session
 
     if router is not None:
@@ -242,6 +247,9 @@ def _zenoh_session(cfg: MissionConfig, router: Any = None) -> tuple[Any, str]:
     if cfg.router:
         return zenoh_session.open_client(cfg.router), cfg.router
     try:
+        if secure_router_config is not None:
+            conf = zenoh_session.config_from_file(secure_router_config)
+            return zenoh_session.open_session(conf), cfg.zenoh_listen
         return zenoh_session.open_router(cfg.zenoh_listen), cfg.zenoh_listen
     except Exception as exc:  # zenoh.ZError does not subclass OSError
         if "Address already in use" in str(exc):
@@ -314,6 +322,17 @@ def _run_mission(cfg: MissionConfig, say: Callable[[str], None], t_start: float)
     )
     if fault_plan.router_restart is not None and router_proc is None:
         raise MissionError("--restart-router runs its own router: do not pass --router")
+    secure = None
+    if cfg.secure_zenoh:
+        if cfg.router or router_proc is not None:
+            raise MissionError(
+                "--secure-zenoh configures the embedded router: do not pass --router or "
+                "--restart-router (see docs/security.md for a standalone secured router)"
+            )
+        from protocol.zenoh_security import secure_mission_configs
+
+        secure = secure_mission_configs(cfg.run, n, out / "zenoh", listen_endpoint=cfg.zenoh_listen)
+        events.log("zenoh_secured", dictionary=str(secure.dictionary_file))
     faults: FaultRunner | None = None
     children: list[subprocess.Popen[bytes]] = []
     by_uav: dict[int, subprocess.Popen[bytes]] = {}
@@ -326,7 +345,9 @@ def _run_mission(cfg: MissionConfig, say: Callable[[str], None], t_start: float)
     results: list[RoundResult] = []
     try:
         t = time.monotonic()
-        session, zenoh_endpoint = _zenoh_session(cfg, router_proc)
+        session, zenoh_endpoint = _zenoh_session(
+            cfg, router_proc, secure.router_config if secure else None
+        )
         fleet = Fleet(
             plan.start_xy,
             base_port=cfg.base_port,
@@ -374,7 +395,10 @@ def _run_mission(cfg: MissionConfig, say: Callable[[str], None], t_start: float)
                 signing_key_file=signing_key_file,
                 search=plan.info["search_params"],
                 formation=cfg.formation,
-                extra=cfg.companion_args,
+                extra=(
+                    *cfg.companion_args,
+                    *(("--zenoh-config", str(secure.companion_configs[k])) if secure else ()),
+                ),
             )
             proc = subprocess.Popen(
                 cmd, stdout=log_fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL

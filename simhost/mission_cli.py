@@ -38,6 +38,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="withhold every emitter number but FY00's and FY01's",
     )
     p.add_argument("--signing", action="store_true", help="MAVLink 2 signing (key in --out)")
+    p.add_argument(
+        "--secure-zenoh",
+        action="store_true",
+        help="Zenoh user/password login and a per-companion access-control list on the embedded "
+        "router (credentials and configs in --out/zenoh/, docs/security.md)",
+    )
     p.add_argument("--no-spawn", action="store_true", help="do not start companions; wait for them")
     p.add_argument("--base-port", type=int, default=DEFAULT_BASE_PORT, help="FY0k: base+10k")
     p.add_argument("--out", default="out/mission", help="output directory [out/mission]")
@@ -128,6 +134,7 @@ def config_from_args(args: argparse.Namespace) -> MissionConfig:
         miss_probability=args.miss_probability,
         hide_emitter_ids=args.hide_emitter_ids,
         signing=args.signing,
+        secure_zenoh=args.secure_zenoh,
         spawn=not args.no_spawn,
         base_port=args.base_port,
         out_dir=args.out,

@@ -65,8 +65,13 @@ class Watcher:
                 keys.alive_key(RUN, uav), lambda s: self.alive.set(), history=True
             ),
         ]
-        self.round_pub = session.declare_publisher(keys.round_key(RUN))
-        self.obs_pub = session.declare_publisher(keys.bearings_key(RUN, uav))
+        # BLOCK, not Zenoh's default DROP: the robustness tests put hundreds of payloads in a
+        # burst, and a dropped one would be miscounted as lost by the companion
+        block = zenoh.CongestionControl.BLOCK
+        self.round_pub = session.declare_publisher(keys.round_key(RUN), congestion_control=block)
+        self.obs_pub = session.declare_publisher(
+            keys.bearings_key(RUN, uav), congestion_control=block
+        )
 
     def _on_status(self, sample: zenoh.Sample) -> None:
         with self.lock:
