@@ -33,7 +33,7 @@ from companion.localization.identification import (
     observation_from_bearings,
     shared_labels,
 )
-from companion.localization.locate import solve_batch
+from companion.localization.locate import BatchFix, solve_batch
 from protocol.geometry import PAPER_FORMATION, Formation
 
 ROUNDING_STD_RAD = 1e-9
@@ -42,15 +42,16 @@ DEFAULT_SIGNIFICANCE = 1e-4
 
 
 def _plausible(
-    fix_xy: np.ndarray,
-    residuals: np.ndarray,
-    degenerate: np.ndarray,
-    std_per_rad: np.ndarray,
+    fix: BatchFix,
     desired: np.ndarray,
     deviation_m: float,
     sigma: float,
     significance: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Which fixes are plausible (χ² of the residuals, distance from the desired place), with
+    their χ² statistics and distances."""
+    fix_xy, residuals, degenerate = fix.xy, fix.residuals_rad, fix.degenerate
+    std_per_rad = fix.position_std_per_rad_m
     dof = residuals.shape[1] - 2
     ok = ~degenerate
     stat = np.full(len(ok), np.inf)
@@ -95,16 +96,7 @@ def identify_consistent(
     em = np.tile(em1, (len(alphas), 1, 1))
     al = np.stack([np.full(n_pool * len(alphas), obs.alpha1_rad), np.repeat(alphas, n_pool)], -1)
     fix = solve_batch(ref, em, al)
-    ok, _, _ = _plausible(
-        fix.xy,
-        fix.residuals_rad,
-        fix.degenerate,
-        fix.position_std_per_rad_m,
-        desired,
-        deviation_m,
-        sigma,
-        significance,
-    )
+    ok, _, _ = _plausible(fix, desired, deviation_m, sigma, significance)
     per_track = [
         [k for k, keep in zip(pool, ok[i * n_pool : (i + 1) * n_pool], strict=True) if keep]
         for i in range(len(alphas))
@@ -117,16 +109,7 @@ def identify_consistent(
         em = np.stack([np.stack([fy01, *(pos[k] for k in c)]) for c in combos])
         al = np.tile(np.concatenate([[obs.alpha1_rad], alphas]), (len(combos), 1))
         fix = solve_batch(ref, em, al)
-        ok, stat, dist = _plausible(
-            fix.xy,
-            fix.residuals_rad,
-            fix.degenerate,
-            fix.position_std_per_rad_m,
-            desired,
-            deviation_m,
-            sigma,
-            significance,
-        )
+        ok, stat, dist = _plausible(fix, desired, deviation_m, sigma, significance)
         order = np.argsort(stat)
         for i in order:
             if ok[i]:
