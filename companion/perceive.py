@@ -211,7 +211,7 @@ def label(
                 raise PerceptionError(f"emitter {b.emitter} does not emit in round {ann.round}")
             named[b.emitter] = b.bearing_rad
             labels[b.track] = b.emitter
-    for k in (0, 1):
+    for k in formation.references:
         if k not in named:
             raise PerceptionError(f"FY0{k} is missing or unnamed in the observation")
     n_expected = len(ann.emitters) + ann.hidden_emitters

@@ -26,6 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from protocol.ids import REFERENCE_IDS
+
 TWO_PI = 2.0 * math.pi
 
 FloatArray = NDArray[np.float64]
@@ -78,6 +80,19 @@ class Formation:
     @property
     def circle_ids(self) -> range:
         return range(1, self.n_drones)
+
+    @property
+    def references(self) -> tuple[int, int]:
+        """The always-on emitters FY00 and FY01 (:data:`REFERENCE_IDS`)."""
+        return REFERENCE_IDS
+
+    @property
+    def non_reference_ids(self) -> range:
+        """Every drone but FY00 and FY01: the ones that may receive, or emit when scheduled."""
+        return range(len(REFERENCE_IDS), self.n_drones)
+
+    def is_reference(self, drone_id: int) -> bool:
+        return drone_id in REFERENCE_IDS
 
     def check_id(self, drone_id: object) -> int:
         """Return ``drone_id`` as an int, or raise :class:`InvalidDroneId`."""

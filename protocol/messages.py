@@ -26,6 +26,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any, ClassVar, TypeVar
 
 from protocol.errors import ProtocolError
+from protocol.ids import REFERENCE_IDS
 from protocol.keys import MAX_UAV_ID, check_run
 
 SCHEMA_VERSION = 1
@@ -197,7 +198,7 @@ class RoundAnnouncement:
             raise ProtocolError("run", str(exc), self.run) from None
         object.__setattr__(self, "round", _int("round", self.round, 0, MAX_ROUND))
         em = _ids("emitters", self.emitters, min_len=2, max_len=MAX_BEARINGS)
-        if 0 not in em or 1 not in em:
+        if not set(REFERENCE_IDS) <= set(em):
             raise ProtocolError("emitters", "must include FY00 (0) and FY01 (1)", em)
         object.__setattr__(self, "emitters", em)
         rx = _ids("receivers", self.receivers, min_len=0, max_len=MAX_UAV_ID + 1)

@@ -30,6 +30,7 @@ import zenoh
 from protocol import keys
 from protocol.errors import ProtocolError
 from protocol.geometry import Formation
+from protocol.ids import GCS_COMPID, GCS_SYSID, sysid_of
 from protocol.messages import CompanionStatus, RoundAnnouncement, decode, encode
 from simhost.events import EventLog
 from simhost.report import max_distance_m
@@ -299,9 +300,9 @@ class Conductor:
         for k, url in sorted(urls.items()):
             link = MavlinkLink(
                 url,
-                source_system=255,
-                source_component=190,
-                target_system=k + 1,
+                source_system=GCS_SYSID,
+                source_component=GCS_COMPID,
+                target_system=sysid_of(k),
                 signing_key=signing_key,
                 is_gcs=True,
             )

@@ -22,13 +22,13 @@ from typing import Any
 import numpy as np
 
 from protocol.geometry import PAPER_FORMATION, Formation
+from protocol.ids import DEFAULT_BASE_PORT, sysid_of, vehicle_url
 from simhost import plots, report
 from simhost.conductor import Conductor, RoundResult, round_plans, score_identification
 from simhost.events import EventLog
-from simhost.sensor import KNOWN_EMITTERS, SensorModel
+from simhost.sensor import SensorModel
 
 DEFAULT_ZENOH_PORT = 7447
-DEFAULT_BASE_PORT = 5760
 
 
 class MissionError(RuntimeError):
@@ -390,7 +390,7 @@ def _run_mission(cfg: MissionConfig, say: Callable[[str], None], t_start: float)
             cmd = companion_command(
                 k,
                 run=cfg.run,
-                mavlink_url=f"tcp:127.0.0.1:{cfg.base_port + 10 * k}",
+                mavlink_url=vehicle_url(cfg.vehicle_host, cfg.base_port, k),
                 zenoh_connect=zenoh_endpoint,
                 signing_key_file=signing_key_file,
                 search=plan.info["search_params"],
@@ -441,7 +441,7 @@ def _run_mission(cfg: MissionConfig, say: Callable[[str], None], t_start: float)
         timings["setup_s"] = time.monotonic() - t
 
         t = time.monotonic()
-        urls = {k: f"tcp:127.0.0.1:{cfg.base_port + 10 * k}" for k in range(n)}
+        urls = {k: vehicle_url(cfg.vehicle_host, cfg.base_port, k) for k in range(n)}
         conductor.prepare_vehicles(urls, altitude_m=cfg.altitude_m, signing_key=signing_key)
         timings["prepare_vehicles_s"] = time.monotonic() - t
         say(f"vehicles armed, GUIDED, at {cfg.altitude_m:g} m")
@@ -459,7 +459,9 @@ def _run_mission(cfg: MissionConfig, say: Callable[[str], None], t_start: float)
         not_ready = conductor.wait_companions_ready(range(n), cfg.companion_timeout_s)
         if not_ready:
             raise MissionError(f"companions not ready (uav: last state): {not_ready}")
-        unmatched = sensor.wait_subscribers(range(2, n), cfg.companion_timeout_s)
+        unmatched = sensor.wait_subscribers(
+            cfg.formation.non_reference_ids, cfg.companion_timeout_s
+        )
         if unmatched or not conductor.wait_round_publisher(cfg.companion_timeout_s):
             raise MissionError(f"no bearings subscriber for {unmatched} / round subscriber")
         timings["wait_companions_s"] = time.monotonic() - t
@@ -565,7 +567,7 @@ def build_report(
     live_final = final_live if final_live is not None else plan.start_xy
     model = SensorModel(seed=cfg.seed)
     idents: dict[str, dict[str, int]] = {}
-    hidden_all = [k for k in range(cfg.formation.n_drones) if k not in KNOWN_EMITTERS]
+    hidden_all = list(cfg.formation.non_reference_ids)
     rounds_out = []
     for res in results:
         tracks = model.tracks(res.round, res.emitters)
@@ -598,7 +600,7 @@ def build_report(
             }
         )
     setpoints = {
-        str(k + 1): int(c.get("setpoints_received", 0)) for k, c in vehicle_counters.items()
+        str(sysid_of(k)): int(c.get("setpoints_received", 0)) for k, c in vehicle_counters.items()
     }
     rep: dict[str, Any] = {
         "schema": report.REPORT_SCHEMA,

@@ -14,7 +14,8 @@ import json
 import sys
 import time
 
-from simhost.mission import DEFAULT_BASE_PORT, MissionConfig, MissionError, run_mission
+from protocol.ids import DEFAULT_BASE_PORT
+from simhost.mission import MissionConfig, MissionError, run_mission
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

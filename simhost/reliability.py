@@ -24,6 +24,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from protocol.ids import sysid_of
+
 FLOAT32_M = 1e-5  # float32 resolution of positions near 100 m is about 7.6e-6 m
 
 OBSERVATION_FAULTS = "loss=0.1,dup=0.1,delay=0.1,stale=0.1,reorder=0.2"
@@ -354,7 +356,7 @@ def _eval_observations(
     checks["one action per done report"] = total == done
     distinct = tlog_distinct_targets(run.out)
     checks["tlog distinct targets <= actions"] = all(
-        n <= sum(v for (k, _), v in actions_per_round(run.out).items() if k + 1 == s)
+        n <= sum(v for (k, _), v in actions_per_round(run.out).items() if sysid_of(k) == s)
         for s, n in distinct.items()
     )
     comp = counters.get("companions", {})

@@ -30,8 +30,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from protocol.geometry import TWO_PI, wrap_2pi
+from protocol.ids import REFERENCE_IDS
 
-KNOWN_EMITTERS: tuple[int, ...] = (0, 1)
+KNOWN_EMITTERS: tuple[int, ...] = REFERENCE_IDS
 """Emitters whose numbers the sensor always gives (the paper's bias-free FY00 and FY01)."""
 
 _TRACK_STREAM = 0x7452  # separates the track-shuffle stream from the per-observation ones

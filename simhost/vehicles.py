@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from protocol import mavlink as mav
+from protocol.ids import AUTOPILOT_COMPID, DEFAULT_BASE_PORT, sysid_of, vehicle_port
 from protocol.mavlink import BadPacket, FrameParser, MavEncoder, SignatureVerifier, TlogWriter
 
 EARTH_RADIUS_M = 6_378_137.0
@@ -33,8 +34,6 @@ DEFAULT_HOME_LAT_DEG = -35.363262  # ArduPilot SITL's default home (CMAC)
 DEFAULT_HOME_LON_DEG = 149.165237
 DEFAULT_HOME_ALT_AMSL_M = 584.0
 DEFAULT_GCS_UDP = ("127.0.0.1", 14550)
-DEFAULT_BASE_PORT = 5760
-PORT_STRIDE = 10
 
 #: Message streams a client can set with SET_MESSAGE_INTERVAL / REQUEST_DATA_STREAM.
 DEFAULT_STREAM_RATES_HZ: dict[int, float] = {
@@ -106,7 +105,7 @@ class SimVehicle:
         if not (math.isfinite(ox) and math.isfinite(oy)):
             raise ValueError(f"origin_xy must be finite, got {origin_xy!r}")
         self.drone_id = drone_id
-        self.sysid = drone_id + 1
+        self.sysid = sysid_of(drone_id)
         self.origin_xy = np.array([ox, oy], dtype=np.float64)
         self.dynamics = dynamics
         self.max_speed_mps = max_speed_mps
@@ -570,7 +569,7 @@ class VehicleServer:
         self.signing_key = signing_key
         self.tlog = tlog
         self.gcs_udp = gcs_udp
-        self._encoder = MavEncoder(vehicle.sysid, 1, signing_key=signing_key)
+        self._encoder = MavEncoder(vehicle.sysid, AUTOPILOT_COMPID, signing_key=signing_key)
         self._verifier = SignatureVerifier(signing_key) if signing_key is not None else None
         self._own_loop = loop is None
         self._loop = loop if loop is not None else IoLoop(f"vehicle-{vehicle.sysid}-io")
@@ -967,11 +966,6 @@ class VehicleServer:
 # ---------------------------------------------------------------------------------------------
 # Fleet
 # ---------------------------------------------------------------------------------------------
-
-
-def vehicle_port(base_port: int, drone_id: int) -> int:
-    """ArduPilot SITL numbering: instance k listens on base + 10*k."""
-    return base_port + PORT_STRIDE * drone_id
 
 
 class Fleet:

@@ -96,14 +96,14 @@ class AngleTable:
     @property
     def ids(self) -> tuple[int, ...]:
         """Rows (X) and columns (Y): 2..n."""
-        return tuple(range(2, self.formation.n_drones))
+        return tuple(self.formation.non_reference_ids)
 
 
 def angle_table(formation: Formation = PAPER_FORMATION) -> AngleTable:
     """Table 7 for any formation (rows X = 2..n, columns Y = 2..n, X != Y)."""
     entries = []
-    for x in range(2, formation.n_drones):
-        for y in range(2, formation.n_drones):
+    for x in formation.non_reference_ids:
+        for y in formation.non_reference_ids:
             if x == y:
                 continue
             turns = nominal_alpha2_turns(formation, offset_of(formation, x, y))

@@ -86,7 +86,7 @@ def identify_consistent(
     desired = formation.desired_xy(y)
     ref = formation.desired_xy(0)
     fy01 = formation.desired_xy(1)
-    pool = [k for k in range(2, formation.n_drones) if k != y]
+    pool = [k for k in formation.non_reference_ids if k != y]
     tracks = [t for t, _ in obs.unknown]
     alphas = np.array([a for _, a in obs.unknown])
 

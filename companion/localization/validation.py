@@ -38,7 +38,7 @@ def check_angles(name: str, values: ArrayLike) -> NDArray[np.float64]:
 def check_unknown_emitter(formation: Formation, emitter: object, receiver: int | None) -> int:
     """An emitter on the circle other than FY01 (the paper's FY0X, 2 <= X <= n) and the receiver."""
     k = formation.check_id(emitter)
-    if k in (0, 1):
+    if formation.is_reference(k):
         raise InvalidEmitter(emitter, formation.n_drones, "FY00 and FY01 are the known emitters")
     if receiver is not None and k == receiver:
         raise InvalidEmitter(emitter, formation.n_drones, "it is the receiver itself")
@@ -48,7 +48,7 @@ def check_unknown_emitter(formation: Formation, emitter: object, receiver: int |
 def check_receiver(formation: Formation, receiver: object) -> int:
     """A receiver on the circle that is not FY01 (the paper's FY0Y, 2 <= Y <= n)."""
     k = formation.check_id(receiver)
-    if k in (0, 1):
+    if formation.is_reference(k):
         raise InvalidEmitter(
             receiver, formation.n_drones, "receiver must be a circle drone other than FY01"
         )

@@ -298,7 +298,7 @@ def run(args: argparse.Namespace) -> int:
                 rho, th = xy_to_polar(fin)
                 d = fin - F.all_desired_xy()
                 th_des = np.array([F.desired_polar(k)[1] for k in F.ids])
-                for k in range(2, F.n_drones):
+                for k in F.non_reference_ids:
                     rows.append(
                         [
                             mode,

@@ -35,7 +35,7 @@ class GeneTable:
 
     def __post_init__(self) -> None:
         f = self.formation
-        others = list(range(2, f.n_drones))
+        others = list(f.non_reference_ids)
         extras: list[tuple[int, ...]] = [()]
         extras += [(k,) for k in others]
         extras += list(itertools.combinations(others, 2))

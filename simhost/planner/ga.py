@@ -226,7 +226,7 @@ def round_robin_codes(table: GeneTable, n_rounds: int, per_round: int = 1) -> In
     """Round r: FY00, FY01 and ``per_round`` circle drones taken in turn from FY02.. (cyclic)."""
     if per_round not in (0, 1, 2):
         raise ValueError(f"per_round must be 0, 1 or 2, got {per_round}")
-    others = list(range(2, table.formation.n_drones))
+    others = list(table.formation.non_reference_ids)
     m = len(others)
     codes = []
     for r in range(n_rounds):
