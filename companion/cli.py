@@ -19,6 +19,7 @@ import threading
 from pathlib import Path
 
 from companion.daemon import Companion, CompanionConfig
+from companion.explore import explore_mode_names
 from companion.logs import LEVELS, JsonLogger
 from companion.peje import SearchParams
 from companion.round_logic import DEFAULT_MAX_OFFSET_M
@@ -41,7 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--run", required=True, help="run name (Zenoh key chunk)")
     p.add_argument(
         "--explore",
-        choices=("probe", "predict"),
+        choices=explore_mode_names(),
         default=None,
         help="explore mode this companion accepts (default: follow the announcement)",
     )

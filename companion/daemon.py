@@ -7,9 +7,12 @@ drone receives:
 1. **Perceive** the round's observation (seq 0): angles from FY00, identification of withheld
    emitter numbers, own position fix (:mod:`companion.perceive`). Ambiguous labels: report
    ``held_ambiguous`` and hold.
-2. **Explore** / **Judge**: ``probe`` mode runs :func:`companion.peje.adns_round`, visiting each
-   candidate (float32 target over MAVLink, then a ``probe`` get measured there, matched by track);
-   ``predict`` mode runs :func:`companion.adjust.predict_move` on the one observation.
+2. **Explore** / **Judge**: the announced mode's :meth:`companion.explore.ExploreMode.live_round`
+   (registry :data:`companion.explore.EXPLORE_MODES`), with this daemon's I/O behind
+   :class:`companion.explore.RoundIO`: ``measure_at`` visits each candidate (float32 target over
+   MAVLink, then a ``probe`` get measured there, matched by track). ``probe`` runs ADNS over the
+   candidates, ``predict`` moves on the one observation. An announcement of a mode this
+   companion does not know is dropped as ``malformed``.
 3. **Execute**: gate the target (finite, within ``max_offset_m`` of the start point), send it and
    keep streaming it; report ``done`` with target, position and error estimates.
 
@@ -30,19 +33,24 @@ from typing import Any
 
 import numpy as np
 
-from companion.adjust import predict_move, probe_problem
 from companion.bus import Bus, Inbound, ProbeFailed
 from companion.clock import Clock, SystemClock
+from companion.explore import (
+    NO_ESTIMATE,
+    Estimate,
+    LiveRound,
+    UnknownExploreMode,
+    get_explore_mode,
+)
 from companion.fc import FlightController
 from companion.logs import JsonLogger
-from companion.peje import SearchParams, adns_round, float32_quantize
+from companion.peje import SearchParams
 from companion.perceive import (
     Ambiguous,
     Labelled,
     PerceptionError,
     alpha_from_reply,
     label,
-    locate_self,
 )
 from companion.round_logic import (
     DEFAULT_MAX_OFFSET_M,
@@ -105,8 +113,8 @@ class CompanionConfig:
 
     def __post_init__(self) -> None:
         self.formation.check_id(self.uav)
-        if self.explore not in (None, "probe", "predict"):
-            raise ValueError(f"explore must be probe or predict, got {self.explore!r}")
+        if self.explore is not None:
+            get_explore_mode(self.explore)  # UnknownExploreMode (a ValueError) names the known
         if not (math.isfinite(self.max_offset_m) and self.max_offset_m > 0):
             raise ValueError(f"max_offset_m must be finite and > 0, got {self.max_offset_m!r}")
         if self.identify_method not in ("consistency", "hierarchical"):
@@ -336,6 +344,13 @@ class Companion:
             except ProtocolError as exc:
                 self._reject("malformed", str(exc), key=item.key, field=exc.field)
                 return
+            try:
+                get_explore_mode(ann.explore)
+            except UnknownExploreMode as exc:
+                self._reject(
+                    "malformed", f"round {ann.round}: {exc}", key=item.key, field="explore"
+                )
+                return
             v = self.book.on_announcement(ann)
             if not v.accept:
                 self._reject(v.counter or "malformed", v.reason, key=item.key, round=ann.round)
@@ -429,25 +444,21 @@ class Companion:
             self._report_round(ann, "held_error", detail=str(exc)[:500])
             return
         start = self.current_local_xy
+        mode = get_explore_mode(ann.explore)
+        rnd = LiveRound(
+            uav=cfg.uav,
+            round=ann.round,
+            k_outer=ann.k_outer,
+            start_local_xy=start,
+            labelled=lab,
+            formation=cfg.formation,
+            search=cfg.search,
+        )
+        io = _DaemonRoundIO(self, ann, lab)
         probes = 0
-        pos = err = None
         try:
-            if ann.explore == "predict":
-                move = predict_move(start, lab.alpha_rad, lab.emitters, cfg.uav, cfg.formation)
-                target = move.target_local_xy
-            else:
-                move = None
-                pos, err, _ = locate_self(lab.bearings_by_emitter, cfg.formation, cfg.uav)
-                self._publish(
-                    round=ann.round,
-                    state="busy",
-                    detail="probing",
-                    probes=0,
-                    identification=lab.identification,
-                    position_estimate_xy=pos,
-                    error_estimate_m=err,
-                )
-                target, probes = self._probe_round(ann, lab, start)
+            outcome = mode.live_round(rnd, io)
+            target, probes = outcome.target_local_xy, outcome.probes
             check_target(target, self.down_m, cfg.max_offset_m)
         except RefusedTarget as exc:
             self.counters["refused_targets"] += 1
@@ -460,8 +471,8 @@ class Companion:
                 detail=str(exc)[:500],
                 probes=probes,
                 identification=lab.identification,
-                position_estimate_xy=pos,
-                error_estimate_m=err,
+                position_estimate_xy=io.estimate.position_xy,
+                error_estimate_m=io.estimate.error_m,
             )
             return
         except _Stop:
@@ -483,10 +494,7 @@ class Companion:
         elapsed_ms = round(1e3 * (self.clock.monotonic() - t0), 3)
         self.current_local_xy = local_xy_of_ned(sent)
         self.counters["rounds_done"] += 1
-        if move is not None:  # predict: the position fix goes into the status after the send
-            pos, err, _ = locate_self(lab.bearings_by_emitter, cfg.formation, cfg.uav)
-            if pos is None:
-                pos, err = move.position_estimate_xy, move.error_estimate_m
+        est = mode.estimate_after_send(rnd, outcome)
         self.log.info(
             "target_sent", round=ann.round, target_ned=sent, probes=probes, elapsed_ms=elapsed_ms
         )
@@ -495,8 +503,8 @@ class Companion:
             "done",
             probes=probes,
             identification=lab.identification,
-            position_estimate_xy=pos,
-            error_estimate_m=err,
+            position_estimate_xy=est.position_xy,
+            error_estimate_m=est.error_m,
         )
 
     def _hold(self, local_xy: tuple[float, float]) -> None:
@@ -507,48 +515,59 @@ class Companion:
             check_target(local_xy, self.down_m, self.cfg.max_offset_m)
             self.fc.send_target(local_xy, self.down_m)
 
-    def _probe_round(
-        self, ann: RoundAnnouncement, p: Labelled, start: tuple[float, float]
-    ) -> tuple[tuple[float, float], int]:
-        cfg = self.cfg
-        assert self.down_m is not None
-        down = self.down_m
-        des, w = probe_problem(cfg.uav, p.emitters, cfg.formation)
-        seq = 0
 
-        def measure(cand: np.ndarray) -> np.ndarray:
-            nonlocal seq
-            out = np.empty((cand.shape[0], cand.shape[1], len(p.emitters)))
-            for m in range(cand.shape[1]):
-                if self._stop.is_set():
-                    raise _Stop()
-                if not self.fc.readiness().ready:
-                    raise ProbeFailed("vehicle left armed GUIDED during the probes")
-                local = (float(cand[0, m, 0]), float(cand[0, m, 1]))
-                check_target(local, down, cfg.max_offset_m)
-                sent = self.fc.send_target(local, down)
-                seq += 1
-                req = ProbeRequest(receiver=cfg.uav, round=ann.round, seq=seq, target_ned=sent)
-                try:
-                    raw = self.bus.probe(req, cfg.probe_timeout_s)
-                    reply = decode(raw, BearingObservation, n_drones=cfg.formation.n_drones)
-                except (ProbeFailed, ProtocolError) as exc:
-                    self.counters["probe_failures"] += 1
-                    raise ProbeFailed(f"probe {seq}: {exc}") from exc
-                v = check_probe_reply(reply, req)
-                if not v.accept:
-                    self.counters["probe_failures"] += 1
-                    raise ProbeFailed(f"probe {seq}: {v.reason}")
-                out[0, m] = alpha_from_reply(reply, p.labels, p.emitters)
-            return out
+class _DaemonRoundIO:
+    """The daemon's :class:`companion.explore.RoundIO` for one round: each candidate passes the
+    target gate, goes to the vehicle over MAVLink, then a probe is asked over Zenoh and its reply
+    matched to the round's labels by track."""
 
-        center, probes = adns_round(
-            np.asarray([start], dtype=float),
-            measure,
-            des,
-            w,
-            ann.k_outer,
-            cfg.search,
-            quantize=float32_quantize,
+    def __init__(self, companion: Companion, ann: RoundAnnouncement, lab: Labelled) -> None:
+        self._c = companion
+        self._ann = ann
+        self._lab = lab
+        self._seq = 0
+        self.estimate: Estimate = NO_ESTIMATE  # the last one reported by progress()
+
+    def measure_at(self, candidates_local_xy: np.ndarray) -> np.ndarray:
+        c = self._c
+        cfg = c.cfg
+        down = c.down_m
+        assert down is not None
+        lab = self._lab
+        cand = np.asarray(candidates_local_xy, dtype=float)
+        out = np.empty((cand.shape[0], len(lab.emitters)))
+        for m in range(cand.shape[0]):
+            if c.stopping:
+                raise _Stop()
+            if not c.fc.readiness().ready:
+                raise ProbeFailed("vehicle left armed GUIDED during the probes")
+            local = (float(cand[m, 0]), float(cand[m, 1]))
+            check_target(local, down, cfg.max_offset_m)
+            sent = c.fc.send_target(local, down)
+            self._seq += 1
+            seq = self._seq
+            req = ProbeRequest(receiver=cfg.uav, round=self._ann.round, seq=seq, target_ned=sent)
+            try:
+                raw = c.bus.probe(req, cfg.probe_timeout_s)
+                reply = decode(raw, BearingObservation, n_drones=cfg.formation.n_drones)
+            except (ProbeFailed, ProtocolError) as exc:
+                c.counters["probe_failures"] += 1
+                raise ProbeFailed(f"probe {seq}: {exc}") from exc
+            v = check_probe_reply(reply, req)
+            if not v.accept:
+                c.counters["probe_failures"] += 1
+                raise ProbeFailed(f"probe {seq}: {v.reason}")
+            out[m] = alpha_from_reply(reply, lab.labels, lab.emitters)
+        return out
+
+    def progress(self, detail: str, estimate: Estimate) -> None:
+        self.estimate = estimate
+        self._c._publish(
+            round=self._ann.round,
+            state="busy",
+            detail=detail,
+            probes=0,
+            identification=self._lab.identification,
+            position_estimate_xy=estimate.position_xy,
+            error_estimate_m=estimate.error_m,
         )
-        return (float(center[0, 0]), float(center[0, 1])), probes

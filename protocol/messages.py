@@ -40,7 +40,9 @@ MAX_COUNTERS = 64
 MAX_TEXT = 512
 MAX_JSON_DEPTH = 6
 MAX_ROUND = 2**31 - 1
-EXPLORE_MODES = ("probe", "predict")
+# An explore mode's name: a short lowercase identifier. Which modes exist is the companion's
+# business (companion.explore.EXPLORE_MODES); a companion drops a round of a mode it does not know.
+MAX_EXPLORE_NAME = 32
 
 # Companion states. ROUND_REPORT_STATES are the ones the conductor takes as "round r is reported".
 STATES = (
@@ -98,6 +100,20 @@ def _text(name: str, v: object, limit: int = MAX_TEXT) -> str:
     if len(v) > limit:
         raise ProtocolError(name, f"longer than {limit} characters", len(v))
     return v
+
+
+def check_explore_name(v: object, name: str = "explore") -> str:
+    """``v`` if it is a short lowercase identifier (``[a-z][a-z0-9_]*``, at most
+    :data:`MAX_EXPLORE_NAME` characters), else :class:`ProtocolError` naming field ``name``."""
+    s = _text(name, v, MAX_EXPLORE_NAME)
+    if not (
+        s
+        and s.isascii()
+        and "a" <= s[0] <= "z"
+        and all(c == "_" or "a" <= c <= "z" or "0" <= c <= "9" for c in s)
+    ):
+        raise ProtocolError(name, "must be a lowercase identifier ([a-z][a-z0-9_]*)", v)
+    return s
 
 
 def _ids(name: str, v: object, *, min_len: int, max_len: int) -> tuple[int, ...]:
@@ -178,7 +194,9 @@ class RoundAnnouncement:
     Emitters include FY00 and FY01; receivers and emitters are disjoint.
     ``hidden_emitters`` counts the further emitters whose numbers the round withholds
     (``--hide-emitter-ids``): then ``emitters`` names only the known ones and each receiver must
-    identify the others from its angles alone (paper section 4.2).
+    identify the others from its angles alone (paper section 4.2). ``explore`` names the explore
+    mode; the protocol checks only its format (:func:`check_explore_name`), a companion counts an
+    announcement of a mode it does not know as ``malformed``.
     """
 
     TYPE: ClassVar[str] = "RoundAnnouncement"
@@ -206,8 +224,7 @@ class RoundAnnouncement:
         if both:
             raise ProtocolError("receivers", "must not include emitters", sorted(both))
         object.__setattr__(self, "receivers", rx)
-        if self.explore not in EXPLORE_MODES:
-            raise ProtocolError("explore", f"must be one of {EXPLORE_MODES}", self.explore)
+        check_explore_name(self.explore)
         object.__setattr__(self, "k_outer", _int("k_outer", self.k_outer, 0, MAX_ROUND))
         object.__setattr__(self, "deadline_s", _float("deadline_s", self.deadline_s, 0.0, 86400.0))
         if self.deadline_s <= 0.0:

@@ -27,6 +27,7 @@ from typing import Any, Protocol
 import numpy as np
 import zenoh
 
+from companion.explore import get_explore_mode
 from protocol import keys
 from protocol.errors import ProtocolError
 from protocol.geometry import Formation
@@ -171,7 +172,7 @@ class Conductor:
         self.sensor = sensor
         self.vehicles = dict(vehicles)
         self.formation = formation
-        self.explore = explore
+        self.explore = get_explore_mode(explore).name  # UnknownExploreMode names the known
         self.round_timeout_s = float(round_timeout_s)
         # Re-send the announcement and the missing receivers' observations this often while
         # reports are missing (lost puts, a restarted router); companions drop the copies.

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from companion.explore import get_explore_mode
 from protocol.geometry import PAPER_FORMATION, Formation
 from protocol.ids import DEFAULT_BASE_PORT, sysid_of, vehicle_url
 from simhost import plots, report
@@ -378,7 +379,7 @@ def _run_mission(cfg: MissionConfig, say: Callable[[str], None], t_start: float)
             resend_after_s=(
                 cfg.resend_after_s
                 if cfg.resend_after_s is not None
-                else (1.0 if cfg.explore == "predict" else 5.0)
+                else get_explore_mode(cfg.explore).default_resend_after_s
             ),
             events=events,
         )

@@ -14,6 +14,7 @@ import json
 import sys
 import time
 
+from companion.explore import DEFAULT_MISSION_EXPLORE, explore_mode_names
 from protocol.ids import DEFAULT_BASE_PORT
 from simhost.mission import MissionConfig, MissionError, run_mission
 
@@ -24,7 +25,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default="table9",
         help="start positions: table9 | random:<fraction>:<seed> | FILE (JSON) [table9]",
     )
-    p.add_argument("--explore", choices=("probe", "predict"), default="predict")
+    p.add_argument("--explore", choices=explore_mode_names(), default=DEFAULT_MISSION_EXPLORE)
     p.add_argument("--algorithm", choices=("ga-iadns", "ga", "round-robin"), default="ga-iadns")
     p.add_argument("--schedule", metavar="FILE", help="load the schedule instead of planning")
     p.add_argument("--rounds", type=int, help="rounds (N_adj) of the schedule [30]")

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from companion.explore import PredictMode, ProbeMode, explore_mode_names
 from companion.peje.params import SearchParams
 from protocol.geometry import PAPER_FORMATION, wrap_pi, xy_to_polar
 from simhost.planner.ga import GAConfig
@@ -24,6 +25,7 @@ from simhost.planner.plan import PlanResult, plan
 from simhost.planner.starts import random_start_xy, table9_xy
 
 F = PAPER_FORMATION
+PAPER_MODE = ProbeMode.name  # the paper's explore mode (Tables 11-12, Fig. 21, 27, 29-31)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -152,7 +154,7 @@ def run(args: argparse.Namespace) -> int:
     ]
 
     # --- Tables 11, 12 and Fig. 21 (probe, documented seed) ---------------------------------
-    best = plan(start, seed=seed, params=params, ga=ga)
+    best = plan(start, seed=seed, explore=PAPER_MODE, params=params, ga=ga)
     md += [
         f"## Tables 11 and 12 (probe mode, Table 9, seed {seed})",
         "",
@@ -164,7 +166,9 @@ def run(args: argparse.Namespace) -> int:
         "",
     ]
     n_seeds = 3 if quick else 10
-    probe_runs = [plan(start, seed=s, params=params, ga=ga) for s in range(n_seeds)]
+    probe_runs = [
+        plan(start, seed=s, explore=PAPER_MODE, params=params, ga=ga) for s in range(n_seeds)
+    ]
     md += [
         f"Over seeds 0..{n_seeds - 1}: median max radial error "
         f"{statistics.median(r.max_radial_error_m for r in probe_runs):.3e} m (worst "
@@ -178,7 +182,9 @@ def run(args: argparse.Namespace) -> int:
     md += ["## Fig. 21: ρ and θ per round", "", f"![Fig. 21]({pre}fig21_rho_theta.png)", ""]
 
     # --- predict mode on Table 9 ------------------------------------------------------------
-    pred = [plan(start, seed=s, explore="predict", params=params, ga=ga) for s in range(n_seeds)]
+    pred = [
+        plan(start, seed=s, explore=PredictMode.name, params=params, ga=ga) for s in range(n_seeds)
+    ]
     p0 = pred[0]
     md += [
         "## Predict mode (ours), Table 9",
@@ -205,6 +211,7 @@ def run(args: argparse.Namespace) -> int:
             r = plan(
                 start,
                 seed=seed,
+                explore=PAPER_MODE,
                 params=params,
                 ga=dataclasses.replace(ga, population=sv, mutation_p=pv),
             )
@@ -217,6 +224,7 @@ def run(args: argparse.Namespace) -> int:
             r = plan(
                 start,
                 seed=seed,
+                explore=PAPER_MODE,
                 ga=ga,
                 params=dataclasses.replace(params, eta_inter=ei, eta_outer=eo),
             )
@@ -285,9 +293,10 @@ def run(args: argparse.Namespace) -> int:
         "worst (m) | median radial (m) | median angular (°) | median 1 mm round |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    box: dict[str, dict[float, list[np.ndarray]]] = {"probe": {}, "predict": {}}
+    modes = explore_mode_names()  # Fig. 28 for every registered explore mode
+    box: dict[str, dict[float, list[np.ndarray]]] = {m: {} for m in modes}
     fit27: dict[float, list[float]] = {}
-    for mode in ("probe", "predict"):
+    for mode in modes:
         for lev in levels:
             res = []
             for s in range(n_rand):
@@ -311,7 +320,7 @@ def run(args: argparse.Namespace) -> int:
                             d[k, 1],
                         ]
                     )
-                if mode == "probe":
+                if mode == PAPER_MODE:
                     fit27.setdefault(lev, []).append(float(np.log10(r.mean_fitness[-1])))
             box[mode][lev] = [
                 np.array([row[4:] for row in rows if row[0] == mode and row[1] == lev])
@@ -338,7 +347,7 @@ def run(args: argparse.Namespace) -> int:
     fig.savefig(out / "fig27_fitness_box.png", dpi=90)
     plt.close(fig)
     titles = ["(a) ρ error (m)", "(b) θ error (°)", "(c) x error (m)", "(d) y error (m)"]
-    for mode in ("probe", "predict"):
+    for mode in modes:
         fig, axs = plt.subplots(1, 4, figsize=(14, 3.8))
         for q in range(4):
             axs[q].boxplot(
@@ -360,10 +369,7 @@ def run(args: argparse.Namespace) -> int:
         "",
         f"![Fig. 27]({pre}fig27_fitness_box.png)",
         "",
-        f"![Fig. 28 probe]({pre}fig28_probe_box.png)",
-        "",
-        f"![Fig. 28 predict]({pre}fig28_predict_box.png)",
-        "",
+        *(line for mode in modes for line in (f"![Fig. 28 {mode}]({pre}fig28_{mode}_box.png)", "")),
     ]
 
     # --- Fig. 29-31 GA vs GA-IADNS --------------------------------------------------------------
@@ -372,7 +378,7 @@ def run(args: argparse.Namespace) -> int:
     runs = {"ga": [], "ga-iadns": []}
     for s in range(n_cmp):
         for alg in ("ga", "ga-iadns"):
-            r = plan(start, seed=s, algorithm=alg, params=params, ga=ga)
+            r = plan(start, seed=s, algorithm=alg, explore=PAPER_MODE, params=params, ga=ga)
             runs[alg].append(r)
             cmp_rows.append(
                 [

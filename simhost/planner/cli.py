@@ -7,9 +7,10 @@ import json
 import sys
 from pathlib import Path
 
+from companion.explore import DEFAULT_PLAN_EXPLORE, EXPLORE_MODES, explore_mode_names
 from companion.peje.params import InvalidSearchParams, SearchParams
 from protocol.geometry import Formation
-from simhost.planner.ga import GAConfig
+from simhost.planner.ga import OBJECTIVES, GAConfig
 from simhost.planner.plan import ALGORITHMS, DEFAULT_GA_STEP_M, plan
 from simhost.planner.starts import InvalidStart, start_positions
 
@@ -61,13 +62,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     a = parser.add_argument
     a("--start", default="table9", help="table9 | random:<fraction of R>:<seed> | <file.json>")
     a("--algorithm", choices=ALGORITHMS, default="ga-iadns")
-    a("--explore", choices=("probe", "predict"), default="probe")
+    a("--explore", choices=explore_mode_names(), default=DEFAULT_PLAN_EXPLORE)
     a("--seed", type=int, default=0)
     a(
         "--objective",
-        choices=("final", "trajectory"),
+        choices=OBJECTIVES,
         default=None,
-        help="fitness objective (default: final for probe, trajectory for predict)",
+        help="fitness objective (default: the explore mode's, "
+        + ", ".join(f"{m.default_objective} for {n}" for n, m in EXPLORE_MODES.items())
+        + ")",
     )
     a("--float32", action="store_true", help="round every local target to float32 (MAVLink)")
     a("--round-robin-per-round", type=int, default=1, choices=(0, 1, 2))

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from companion.explore import ExploreMode, get_explore_mode
 from companion.peje.params import SearchParams
 from protocol.geometry import Formation
 from simhost.planner.encoding import GeneTable, gene_table
@@ -85,7 +86,7 @@ class Evaluator:
     def __init__(
         self,
         start_xy: FloatArray,
-        explore: str,
+        explore: str | ExploreMode,
         params: SearchParams,
         formation: Formation,
         float32_transport: bool,
@@ -94,7 +95,7 @@ class Evaluator:
         if objective not in OBJECTIVES:
             raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
         self.start = np.asarray(start_xy, dtype=float)
-        self.explore = explore
+        self.explore = get_explore_mode(explore)
         self.params = params
         self.formation = formation
         self.float32 = float32_transport

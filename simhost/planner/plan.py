@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from companion.explore import DEFAULT_PLAN_EXPLORE, ExploreMode, get_explore_mode
 from companion.peje.params import SearchParams
 from protocol.geometry import PAPER_FORMATION, Formation
 from simhost.planner.encoding import gene_table
@@ -21,7 +22,7 @@ from simhost.planner.metrics import (
     position_errors_m,
     radial_errors_m,
 )
-from simhost.planner.mission import EXPLORE_MODES, simulate_codes
+from simhost.planner.mission import simulate_codes
 
 FloatArray = NDArray[np.float64]
 ALGORITHMS = ("ga-iadns", "ga", "round-robin")
@@ -104,7 +105,7 @@ def plan(
     start_xy: ArrayLike,
     *,
     algorithm: str = "ga-iadns",
-    explore: str = "probe",
+    explore: str | ExploreMode = DEFAULT_PLAN_EXPLORE,
     seed: int = 0,
     params: SearchParams | None = None,
     ga: GAConfig | None = None,
@@ -117,22 +118,25 @@ def plan(
 ) -> PlanResult:
     """Plan a schedule of ``params.n_adj`` rounds and predict its mission.
 
+    ``explore``: a registered mode name or an :class:`companion.explore.ExploreMode`.
     ``objective``: "final" (Eq. 29 on the final positions, the paper's) or "trajectory" (Eq. 29
-    on the geometric mean of Δd over the rounds); default "final" for probe, "trajectory" for
-    predict. Deterministic for a given seed.
+    on the geometric mean of Δd over the rounds); default the mode's ``default_objective``
+    ("final" for probe, "trajectory" for predict). Deterministic for a given seed.
     """
     t0 = time.perf_counter()
     if algorithm not in ALGORITHMS:
         raise ValueError(f"algorithm must be one of {ALGORITHMS}, got {algorithm!r}")
-    if explore not in EXPLORE_MODES:
-        raise ValueError(f"explore must be one of {EXPLORE_MODES}, got {explore!r}")
-    if algorithm == "ga" and explore != "probe":
-        raise ValueError("the standard GA baseline (fixed-step search) is defined for probe mode")
+    mode = get_explore_mode(explore)  # UnknownExploreMode is a ValueError
+    if algorithm == "ga" and not mode.uses_search_step:
+        raise ValueError(
+            "the standard GA baseline (fixed-step search) is defined for explore modes that "
+            f"search with the ADNS step (probe), not {mode.name}"
+        )
     if not (math.isfinite(ga_step_m) and ga_step_m > 0):
         raise ValueError(f"ga_step_m must be > 0, got {ga_step_m}")
     params = params or SearchParams()
     ga = ga or GAConfig()
-    objective = objective or ("final" if explore == "probe" else "trajectory")
+    objective = objective or mode.default_objective
     start = np.asarray(start_xy, dtype=float)
     if start.shape != (formation.n_drones, 2) or not np.all(np.isfinite(start)):
         raise ValueError(f"start_xy must be finite with shape {(formation.n_drones, 2)}")
@@ -143,11 +147,11 @@ def plan(
     if algorithm == "round-robin":
         codes = round_robin_codes(table, params.n_adj, round_robin_per_round)
     else:
-        ev = Evaluator(start, explore, search, formation, float32_transport, objective)
+        ev = Evaluator(start, mode, search, formation, float32_transport, objective)
         out = run_ga(ev, params.n_adj, ga, np.random.default_rng(seed), progress)
         codes = out.best_codes
         best_hist, mean_hist = out.best_fitness, out.mean_fitness
-    traj = simulate_codes(start, codes[None], explore, search, formation, float32_transport)[0]
+    traj = simulate_codes(start, codes[None], mode, search, formation, float32_transport)[0]
     errs = position_errors_m(traj, formation).max(axis=-1)
     config: dict[str, Any] = {
         "search": dataclasses.asdict(search),
@@ -159,7 +163,7 @@ def plan(
     }
     return PlanResult(
         algorithm=algorithm,
-        explore=explore,
+        explore=mode.name,
         schedule=table.schedule(codes),
         positions_xy=traj,
         max_error_per_round_m=tuple(float(e) for e in errs),

@@ -112,7 +112,7 @@ def test_wrong_types_are_named(msg: object) -> None:
                 continue
             if isinstance(value, float) and isinstance(bad, float):
                 continue
-            if name in ("last_error", "detail", "run") and isinstance(bad, str):
+            if name in ("last_error", "detail", "run", "explore") and isinstance(bad, str):
                 continue
             broken = dict(base)
             broken[name] = bad
@@ -263,7 +263,12 @@ def test_round_announcement_rules() -> None:
         ("emitters", [0, 4], "FY01"),
         ("emitters", [0, 1, 1], "distinct"),
         ("receivers", [2, 4], "emitters"),
-        ("explore", "search", "one of"),
+        ("explore", "Probe", "lowercase identifier"),
+        ("explore", "", "lowercase identifier"),
+        ("explore", "2d", "lowercase identifier"),
+        ("explore", "hold-still", "lowercase identifier"),
+        ("explore", "x" * 33, "longer than 32"),
+        ("explore", 3, "string"),
         ("run", "a/b", "run name"),
         ("run", "", "run name"),
         ("deadline_s", 0, "> 0"),
@@ -275,6 +280,17 @@ def test_round_announcement_rules() -> None:
         with pytest.raises(ProtocolError) as info:
             decode(payload(o), RoundAnnouncement)
         assert info.value.field.startswith(name) and reason in str(info.value), (name, value)
+
+
+def test_round_announcement_explore_is_a_name_the_protocol_does_not_judge() -> None:
+    """The protocol checks only the format of ``explore``: which modes exist is the companion's
+    registry (an unknown one is dropped there as malformed, tests/unit/test_explore_modes.py)."""
+    for name in ("probe", "predict", "hold", "silent_2", "x" * 32):
+        o = obj(ROUND)
+        o["explore"] = name
+        ann = decode(payload(o), RoundAnnouncement)
+        assert ann.explore == name
+        assert decode(encode(ann), RoundAnnouncement) == ann
 
 
 def test_status_rules() -> None:

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import zenoh
 
-from companion.adjust import predict_move, probe_problem
+from companion.explore import predict_move, probe_problem
 from companion.peje import SearchParams, adns_round, angle_emitters, float32_quantize, measure_alpha
 from companion.perceive import perceive
 from protocol import keys

@@ -103,6 +103,9 @@ def test_malformed_foreign_stale_and_duplicate_input_is_counted(
     # well-formed but foreign, wrong-run, out-of-formation
     w.round_pub.put(encode(RoundAnnouncement("other-run", 5, (0, 1, 5), (3,), "predict", 5, 5.0)))
     w.round_pub.put(encode(RoundAnnouncement(RUN, 6, (0, 1, 12), (3,), "predict", 6, 5.0)))
+    # well-formed on the wire but of an explore mode this companion does not know: malformed,
+    # and not taken as the current round (round 5 below would then be stale)
+    w.round_pub.put(encode(RoundAnnouncement(RUN, 6, (0, 1, 5), (3,), "hold", 6, 5.0)))
     foreign = BearingObservation(4, 5, 0, 1.0, obs.bearings)
     w.obs_pub.put(encode(foreign))
     time.sleep(0.3)
@@ -118,7 +121,8 @@ def test_malformed_foreign_stale_and_duplicate_input_is_counted(
     w.round_pub.put(encode(RoundAnnouncement(RUN, 4, (0, 1, 5), (3,), "predict", 4, 5.0)))
     w.obs_pub.put(encode(BearingObservation(UAV, 4, 0, 1.0, obs.bearings)))
     w.obs_pub.put(encode(BearingObservation(UAV, 5, 3, 1.0, obs.bearings)))  # seq 3 on bearings
-    n_malformed_expected = len(bad_rounds) + len(bad_obs) + 1  # + the 12-drone announcement
+    # + the 12-drone announcement and the unknown mode's
+    n_malformed_expected = len(bad_rounds) + len(bad_obs) + 2
 
     def settled(s):
         c = s.counters
@@ -148,6 +152,12 @@ def test_malformed_foreign_stale_and_duplicate_input_is_counted(
         e["event"] == "dropped" and e["counter"] == "malformed" and "field" in e["reason"]
         for e in events
     )
+    unknown = [
+        e["reason"]
+        for e in events
+        if e["event"] == "dropped" and e["counter"] == "malformed" and "'hold'" in e["reason"]
+    ]
+    assert len(unknown) == 1 and "probe" in unknown[0] and "predict" in unknown[0], unknown
     assert all(e["event"] != "internal_error" for e in events)
     assert cp.stop() == 0
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from companion.adjust import predict_move, probe_problem
+from companion.explore import predict_move, probe_problem
 from companion.peje import desired_alpha
 from companion.perceive import (
     Ambiguous,

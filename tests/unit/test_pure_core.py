@@ -32,7 +32,6 @@ PURE_MODULES = (
     "protocol.errors",
     "companion.perceive",
     "companion.round_logic",
-    "companion.adjust",
     "simhost.sensor",
     "simhost.planner.encoding",
     "simhost.planner.ga",
