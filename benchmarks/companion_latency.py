@@ -2,7 +2,7 @@
 the vehicle on the MAVLink side, predict mode, over >= 1000 rounds.
 
 Everything is real and on loopback: a Python Zenoh router session, an ArduCopter-like
-``simhost.vehicles.VehicleServer`` on TCP, and ``emcon-companion`` as a child process. Each round
+``simhost.vehicle.VehicleServer`` on TCP, and ``emcon-companion`` as a child process. Each round
 announces itself, waits for the companion's ``busy`` status, then publishes the observation (taken
 with the emitters randomly displaced by up to ``--jitter-m``, so every round asks for a new
 target) and times until the vehicle holds a new target.
@@ -42,7 +42,7 @@ from protocol.messages import (
     encode,
 )
 from simhost.sensor import SensorModel
-from simhost.vehicles import SimVehicle, VehicleServer
+from simhost.vehicle import SimVehicle, VehicleServer
 from tests.support.ports import free_port
 
 RUN = "bench"

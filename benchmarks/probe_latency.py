@@ -107,7 +107,7 @@ def main() -> int:
     from protocol.messages import RoundAnnouncement
     from simhost.sensor import SensorModel
     from simhost.sensor_service import SensorService
-    from simhost.vehicles import Fleet
+    from simhost.vehicle import Fleet
     from tests.support.ports import free_base_port, free_port
 
     receivers = [k for k in range(2, 10) if k not in EMITTERS][: a.clients]

@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from protocol.mavlink import MavlinkLink
-from simhost.vehicles import Fleet
+from simhost.vehicle import Fleet
 from tests.support.ports import free_base_port
 
 

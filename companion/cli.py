@@ -18,6 +18,7 @@ import sys
 import threading
 from pathlib import Path
 
+from companion.autopilot import AUTOPILOTS, DEFAULT_AUTOPILOT, get_autopilot
 from companion.daemon import Companion, CompanionConfig
 from companion.logs import LEVELS, JsonLogger
 from companion.peje import SearchParams
@@ -31,6 +32,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="emcon-companion", description=__doc__.split("\n")[0])
     p.add_argument("--uav", type=int, required=True, help="this drone's number K (sysid K+1)")
     p.add_argument("--mavlink", required=True, help="flight controller URL: tcp:H:P or udp:H:P")
+    p.add_argument(
+        "--autopilot",
+        choices=sorted(AUTOPILOTS),
+        default=DEFAULT_AUTOPILOT,
+        help="the flight controller's autopilot (modes, readiness rule)",
+    )
     p.add_argument(
         "--zenoh-connect",
         action="append",
@@ -124,6 +131,7 @@ def config_from_args(a: argparse.Namespace) -> CompanionConfig:
         identify_method=a.identify,
         deviation_m=a.deviation_m,
         bearing_noise_std_rad=a.bearing_noise_std_rad,
+        autopilot=get_autopilot(a.autopilot),
     )
 
 

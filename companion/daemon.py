@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from companion.adjust import predict_move, probe_problem
+from companion.autopilot import ArduPilot, Autopilot
 from companion.bus import Bus, Inbound, ProbeFailed
 from companion.clock import Clock, SystemClock
 from companion.fc import FlightController
@@ -102,6 +103,7 @@ class CompanionConfig:
     identify_method: str = "consistency"  # or "hierarchical" (the paper's)
     deviation_m: float = 20.0  # assumed max deviation from the desired place (identification)
     bearing_noise_std_rad: float = 0.0  # assumed per-bearing noise std (identification)
+    autopilot: Autopilot = field(default_factory=ArduPilot)  # the flight controller's kind
 
     def __post_init__(self) -> None:
         self.formation.check_id(self.uav)
@@ -134,7 +136,11 @@ class Companion:
         self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)
         self.bus = Bus(cfg.run, cfg.uav, list(cfg.zenoh_connect), config_file=cfg.zenoh_config)
         self.fc = FlightController(
-            cfg.mavlink_url, cfg.uav, signing_key=cfg.signing_key, stream_rate_hz=cfg.stream_rate_hz
+            cfg.mavlink_url,
+            cfg.uav,
+            autopilot=cfg.autopilot,
+            signing_key=cfg.signing_key,
+            stream_rate_hz=cfg.stream_rate_hz,
         )
         self._stop = threading.Event()
         self._worker: threading.Thread | None = None
@@ -158,6 +164,7 @@ class Companion:
         self.log.info(
             "starting",
             mavlink=self.cfg.mavlink_url,
+            autopilot=self.cfg.autopilot.name,
             zenoh=list(self.cfg.zenoh_connect),
             explore=self.cfg.explore,
             max_offset_m=self.cfg.max_offset_m,
@@ -290,6 +297,8 @@ class Companion:
             self.log.warning("vehicle_not_ready", state=r.state, why=r.why)
         if not r.ready and r.state == "waiting_guided":
             self._left_guided = True  # mode or arming changed: the current point is void
+        if not r.ready:
+            self.fc.pre_offboard(self.cfg.altitude_m)  # PX4-like autopilots only
         if key != self._ready_state:
             self._ready_state = key
             state = r.state
@@ -311,7 +320,8 @@ class Companion:
             self._publish()
 
     def _on_ready(self) -> None:
-        """Armed in GUIDED (again): the current point is where the vehicle is now."""
+        """Armed in GUIDED (again): the current point is where the vehicle is now, at the
+        altitude the autopilot object decides (``hold_down_m``)."""
         pos = self.fc.position_local()
         if pos is None:
             return
@@ -322,9 +332,10 @@ class Companion:
             self.fc.link.start_target_stream(self.cfg.stream_rate_hz)
             self.log.info("vehicle_ready", resumed_target_ned=self.fc.current_target)
             return
-        self.fc.link.clear_target()
+        if not self.fc.autopilot.streams_before_offboard:
+            self.fc.link.clear_target()  # else the pre-offboard setpoint keeps streaming
         self.current_local_xy = pos[0]
-        self.down_m = -self.cfg.altitude_m if self.cfg.altitude_m is not None else pos[1]
+        self.down_m = self.fc.autopilot.hold_down_m(self.cfg.altitude_m, pos[1])
         self.fc.link.start_target_stream(self.cfg.stream_rate_hz)
         self.log.info("vehicle_ready", current_local_xy=self.current_local_xy, down_m=self.down_m)
 

@@ -4,14 +4,16 @@ The companion is an onboard computer: sysid = its vehicle's (k + 1), compid 191,
 / autopilot 8 at 1 Hz. It reads HEARTBEAT (armed, mode) and LOCAL_POSITION_NED, and sends
 SET_POSITION_TARGET_LOCAL_NED (type_mask 0x0DF8, MAV_FRAME_LOCAL_NED), streaming the current
 target at ``stream_rate_hz`` (>= 4 Hz, as PX4 OFFBOARD needs). It never arms, takes off or
-changes mode.
+changes mode. What differs between autopilots (when targets may be sent, a setpoint stream
+before the offboard mode) is asked of its :class:`companion.autopilot.Autopilot`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from companion.round_logic import local_xy_of_ned, readiness, target_ned
+from companion.autopilot import ArduPilot, Autopilot
+from companion.round_logic import local_xy_of_ned, target_ned
 from protocol.mavlink import MavlinkLink, VehicleState
 
 
@@ -32,10 +34,12 @@ class FlightController:
         url: str,
         uav: int,
         *,
+        autopilot: Autopilot | None = None,
         signing_key: bytes | None = None,
         stream_rate_hz: float = 4.0,
     ) -> None:
         self.uav = uav
+        self.autopilot: Autopilot = autopilot if autopilot is not None else ArduPilot()
         self.link = MavlinkLink(
             url,
             source_system=uav + 1,
@@ -56,8 +60,28 @@ class FlightController:
         st = self.link.state
         if st is None:
             return Readiness("waiting_vehicle", "no heartbeat from the vehicle yet", None)
-        state, why = readiness(st.connected, st.armed, st.mode, st.position_ned is not None)
+        state, why = self.autopilot.readiness(
+            st.connected, st.armed, st.mode, st.position_ned is not None
+        )
         return Readiness(state, why, st)
+
+    def pre_offboard(self, altitude_m: float | None) -> bool:
+        """While not ready: stream the autopilot's pre-offboard setpoint if it wants one and
+        none is streaming yet (:meth:`Autopilot.pre_offboard_target`; ArduPilot never does).
+        True when a setpoint was sent now."""
+        if not self.autopilot.streams_before_offboard:
+            return False
+        if self.link.current_target is not None and self.link.target_stream_rate_hz > 0:
+            return False
+        st = self.link.state
+        if st is None or not st.connected:
+            return False
+        target = self.autopilot.pre_offboard_target(st.position_ned, altitude_m)
+        if target is None:
+            return False
+        self.link.send_position_target(*target)
+        self.link.start_target_stream(self.stream_rate_hz)
+        return True
 
     def position_local(self) -> tuple[tuple[float, float], float] | None:
         """``((east, north), down)`` from the last LOCAL_POSITION_NED, or None."""

@@ -3,7 +3,6 @@
 * :class:`RoundBook`: which round the companion acts on, and whether an incoming announcement or
   observation is new, duplicated, stale, early or foreign. It is a small mutable record owned by
   the one worker thread of the daemon.
-* :func:`readiness`: may the companion send targets (armed in GUIDED), and if not, why.
 * :func:`check_target`: the last gate before a target reaches the flight controller: finite and
   within ``max_offset_m`` of the vehicle's start (its local origin).
 * :func:`target_ned` / :func:`local_xy_of_ned`: vehicle-local xy (east, north) <-> MAVLink NED.
@@ -156,22 +155,7 @@ def check_probe_reply(reply: BearingObservation, request: ProbeRequest) -> Verdi
 
 
 # ---------------------------------------------------------------------------------------------
-# vehicle readiness and the target gate
-
-
-def readiness(
-    connected: bool, armed: bool, mode: str | None, has_position: bool
-) -> tuple[str, str | None]:
-    """``(state, why)``: "idle" when targets may be sent, else the waiting state and the reason."""
-    if not connected:
-        return "waiting_vehicle", "no heartbeat from the vehicle"
-    if mode not in ("GUIDED", "OFFBOARD"):
-        return "waiting_guided", f"vehicle in mode {mode}, targets are sent only in GUIDED"
-    if not armed:
-        return "waiting_guided", "vehicle disarmed, targets are sent only while armed in GUIDED"
-    if not has_position:
-        return "waiting_vehicle", "no LOCAL_POSITION_NED from the vehicle yet"
-    return "idle", None
+# the target gate (vehicle readiness is the autopilot's: companion.autopilot)
 
 
 class RefusedTarget(ValueError):

@@ -22,7 +22,7 @@ import threading
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 import zenoh
@@ -36,6 +36,9 @@ from simhost.events import EventLog
 from simhost.report import max_distance_m
 from simhost.sensor import RoundTracks
 from simhost.sensor_service import SensorService
+
+if TYPE_CHECKING:
+    from simhost.vehicle.personality import Personality
 
 NOT_READY_STATES = frozenset({"starting", "waiting_vehicle", "waiting_guided", "stopped"})
 
@@ -293,10 +296,14 @@ class Conductor:
         altitude_m: float,
         signing_key: bytes | None = None,
         timeout_s: float = 10.0,
+        personality: Personality | None = None,
     ) -> None:
-        """Connect as GCS to each vehicle, set GUIDED, arm, take off to ``altitude_m``."""
+        """Connect as GCS to each vehicle and run its autopilot's preparation steps (ArduCopter,
+        the default: set GUIDED, arm, take off to ``altitude_m``), then wait for the altitude."""
         from protocol.mavlink import MavlinkLink
+        from simhost.vehicle.ardupilot import ArduCopter
 
+        steps = (personality or ArduCopter()).prepare_steps(altitude_m, timeout_s)
         for k, url in sorted(urls.items()):
             link = MavlinkLink(
                 url,
@@ -310,14 +317,12 @@ class Conductor:
             self._links[k] = link
         for k, link in sorted(self._links.items()):
             link.wait_vehicle(timeout_s)
-            for what, call in (
-                ("GUIDED", lambda lk=link: lk.set_mode("GUIDED", timeout_s=timeout_s)),
-                ("arm", lambda lk=link: lk.arm(timeout_s=timeout_s)),
-                ("takeoff", lambda lk=link: lk.takeoff(altitude_m, timeout_s=timeout_s)),
-            ):
-                result = call()
+            for step in steps:
+                result = step.run(link)
                 if result != 0:
-                    raise ConductorError(f"vehicle FY{k:02d} refused {what}: COMMAND_ACK {result}")
+                    raise ConductorError(
+                        f"vehicle FY{k:02d} refused {step.what}: COMMAND_ACK {result}"
+                    )
             self.events.log("vehicle_ready", uav=k, altitude_m=altitude_m)
         deadline = self._clock() + timeout_s
         for k, v in sorted(self.vehicles.items()):

@@ -6,7 +6,7 @@ Every fault is seeded and scheduled by round, so a run can be repeated exactly:
   ``restart`` a new companion K is started at once and the mission waits until it is alive and
   ready before round R + 1 (it misses round R and rejoins at the next one).
 * ``--cut-mavlink K@R``: before round R, close every MAVLink connection of vehicle K
-  (:meth:`simhost.vehicles.VehicleServer.disconnect_clients`); the mission waits until the
+  (:meth:`simhost.vehicle.VehicleServer.disconnect_clients`); the mission waits until the
   companion streams its target again and records how long that took.
 * ``--restart-router R[:DOWN_S]``: the launcher runs ``emcon-simhost router`` as its own child
   process; before round R it is SIGKILLed, left down ``DOWN_S`` seconds (default 1), and started

@@ -283,7 +283,7 @@ def run_mission(
 def _run_mission(cfg: MissionConfig, say: Callable[[str], None], t_start: float) -> dict[str, Any]:
     from protocol.mavlink import TlogWriter, load_signing_key
     from simhost.sensor_service import SensorService
-    from simhost.vehicles import Fleet
+    from simhost.vehicle import Fleet
 
     out = Path(cfg.out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -47,7 +47,7 @@ log = logging.getLogger(__name__)
 
 
 class SensedVehicle(Protocol):
-    """What the sensor needs from a simulated vehicle (``simhost.vehicles.SimVehicle``)."""
+    """What the sensor needs from a simulated vehicle (``simhost.vehicle.SimVehicle``)."""
 
     @property
     def position_xy(self) -> np.ndarray: ...

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from protocol import mavlink as mav
+from simhost.vehicle.messages import VehicleMessages
 
 pytestmark = pytest.mark.contract
 
@@ -24,7 +25,8 @@ def _decode_one(packet: bytes, verifier: mav.SignatureVerifier | None = None) ->
     return items[0]
 
 
-def _vehicle_packets(enc: mav.MavEncoder) -> dict[str, tuple[bytes, dict[str, object]]]:
+def _vehicle_packets(encoder: mav.MavEncoder) -> dict[str, tuple[bytes, dict[str, object]]]:
+    enc = VehicleMessages(encoder)
     return {
         "HEARTBEAT": (
             enc.heartbeat(2, 3, 217, 4, 4),
@@ -104,9 +106,9 @@ def test_every_sent_message_round_trips(signed: bool) -> None:
 
 
 def test_sys_status_carries_the_prearm_bit() -> None:
-    msg = _decode_one(mav.MavEncoder(1, 1).sys_status(prearm_ok=True))
+    msg = _decode_one(VehicleMessages(mav.MavEncoder(1, 1)).sys_status(prearm_ok=True))
     assert msg.onboard_control_sensors_health & mav.SYS_STATUS_PREARM_CHECK
-    msg = _decode_one(mav.MavEncoder(1, 1).sys_status(prearm_ok=False))
+    msg = _decode_one(VehicleMessages(mav.MavEncoder(1, 1)).sys_status(prearm_ok=False))
     assert not msg.onboard_control_sensors_health & mav.SYS_STATUS_PREARM_CHECK
     assert msg.onboard_control_sensors_present & mav.SYS_STATUS_PREARM_CHECK
 
@@ -171,7 +173,7 @@ def test_radio_status_is_the_only_unsigned_message_accepted() -> None:
 
 
 def test_parser_survives_garbage_and_split_frames() -> None:
-    enc = mav.MavEncoder(3, 1)
+    enc = VehicleMessages(mav.MavEncoder(3, 1))
     packets = [enc.local_position_ned(i, (float(i), 0.0, -1.0), (0, 0, 0)) for i in range(20)]
     corrupt = bytearray(packets[5])
     corrupt[12] ^= 0xFF  # payload byte: CRC mismatch

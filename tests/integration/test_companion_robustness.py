@@ -11,7 +11,7 @@ import pytest
 
 from protocol.errors import ProtocolError
 from protocol.messages import Bearing, BearingObservation, RoundAnnouncement, decode, encode
-from simhost.vehicles import SimVehicle, VehicleServer
+from simhost.vehicle import SimVehicle, VehicleServer
 from tests.integration.test_companion_daemon import (
     ALT_M,
     RUN,

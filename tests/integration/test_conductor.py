@@ -32,7 +32,7 @@ from simhost.events import EventLog
 from simhost.planner import table9_xy
 from simhost.sensor import SensorModel
 from simhost.sensor_service import SensorService
-from simhost.vehicles import Fleet
+from simhost.vehicle import Fleet
 from tests.support.ports import free_base_port
 
 pytestmark = pytest.mark.integration

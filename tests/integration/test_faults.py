@@ -26,7 +26,7 @@ from protocol.messages import (
     decode_any,
 )
 from simhost import faults
-from simhost.vehicles import SimVehicle, VehicleServer
+from simhost.vehicle import SimVehicle, VehicleServer
 from tests.support.ports import free_port
 
 pytestmark = pytest.mark.integration

@@ -15,7 +15,7 @@ import pytest
 
 from protocol import mavlink as mav
 from protocol.geometry import PAPER_FORMATION
-from simhost.vehicles import Fleet
+from simhost.vehicle import Fleet
 from tests.support.ports import free_base_port
 
 pytestmark = pytest.mark.integration

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from protocol import mavlink as mav
-from simhost.vehicles import Fleet
+from simhost.vehicle import Fleet
 from tests.support.ports import free_base_port
 
 pytestmark = pytest.mark.integration

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from protocol import mavlink as mav
-from simhost.vehicles import Fleet, SimVehicle, VehicleServer
+from simhost.vehicle import Fleet, SimVehicle, VehicleServer
 from tests.support.ports import free_base_port, free_port
 
 pytestmark = pytest.mark.integration

@@ -25,11 +25,13 @@ PURE_PACKAGES = (
     "companion.peje",
     "companion.explore",
     "companion.estimation",
+    "companion.autopilot",
 )
 PURE_MODULES = (
     "protocol.geometry",
     "protocol.ids",
     "protocol.errors",
+    "protocol.autopilot_modes",
     "companion.perceive",
     "companion.round_logic",
     "companion.adjust",

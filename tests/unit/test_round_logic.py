@@ -6,6 +6,7 @@ import math
 
 import pytest
 
+from companion.autopilot import ArduPilot
 from companion.round_logic import (
     RefusedTarget,
     Role,
@@ -13,13 +14,13 @@ from companion.round_logic import (
     check_probe_reply,
     check_target,
     local_xy_of_ned,
-    readiness,
     role_in,
     target_ned,
 )
 from protocol.messages import Bearing, BearingObservation, ProbeRequest, RoundAnnouncement
 
 pytestmark = pytest.mark.unit
+readiness = ArduPilot().readiness  # the readiness rule is the autopilot's
 BS = (Bearing(0, 0, 0.1), Bearing(1, 1, 0.9), Bearing(2, None, 2.0))
 
 

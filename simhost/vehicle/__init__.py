@@ -1,0 +1,46 @@
+"""Simulated vehicles that speak MAVLink 2 like ArduCopter SITL (see ``docs/mavlink.md``).
+
+* :mod:`~simhost.vehicle.kinematics`: :class:`SimVehicle`, one drone's state and dynamics
+  (instant or kinematic), thread-safe, no I/O.
+* :mod:`~simhost.vehicle.loop`: :class:`IoLoop`, one selectors thread running any number of
+  servers (socket I/O, message streams, kinematic ticks).
+* :mod:`~simhost.vehicle.server`: :class:`VehicleServer`, a MAVLink 2 TCP server for one
+  vehicle (several clients at once; streams to all, acks to the sender).
+* :mod:`~simhost.vehicle.fleet`: :class:`Fleet`, N vehicles on one loop (ten vehicles, one
+  thread).
+* :mod:`~simhost.vehicle.messages`: :class:`VehicleMessages`, the vehicle-side message builders.
+* :mod:`~simhost.vehicle.personality` (base), :mod:`~simhost.vehicle.ardupilot`
+  (:class:`ArduCopter`) and :mod:`~simhost.vehicle.registry` (``PERSONALITIES``,
+  :func:`get_personality`): what makes a vehicle behave like one autopilot.
+
+The MAVLink codec comes from :mod:`protocol.mavlink`; this package does not import pymavlink.
+"""
+
+from __future__ import annotations
+
+from protocol.ids import DEFAULT_BASE_PORT, vehicle_port
+from simhost.vehicle.ardupilot import ArduCopter
+from simhost.vehicle.fleet import Fleet
+from simhost.vehicle.kinematics import SimVehicle
+from simhost.vehicle.loop import IoLoop
+from simhost.vehicle.messages import VehicleMessages
+from simhost.vehicle.personality import Personality, PrepareStep
+from simhost.vehicle.registry import DEFAULT_PERSONALITY, PERSONALITIES, get_personality
+from simhost.vehicle.server import DEFAULT_GCS_UDP, VehicleServer
+
+__all__ = [
+    "DEFAULT_BASE_PORT",
+    "DEFAULT_GCS_UDP",
+    "DEFAULT_PERSONALITY",
+    "PERSONALITIES",
+    "ArduCopter",
+    "Fleet",
+    "IoLoop",
+    "Personality",
+    "PrepareStep",
+    "SimVehicle",
+    "VehicleMessages",
+    "VehicleServer",
+    "get_personality",
+    "vehicle_port",
+]
