@@ -10,6 +10,11 @@
 * After each round it reads the true positions and compares them with the planner's predicted
   ones (the float32-transport simulation of the same schedule).
 
+Hook points (fault injection, later extensions): :meth:`Conductor.add_announce_filter` puts an
+:data:`AnnounceFilter` between every round announcement and the round publisher;
+:meth:`Conductor.on_round_start` / :meth:`Conductor.on_round_end` register callbacks run before a
+round is announced (outside its wall time) and after its result is made.
+
 The pure pieces (:func:`receivers_of`, :func:`round_plans`, :func:`score_identification`) are
 separate so they can be tested without sockets.
 """
@@ -35,9 +40,12 @@ from protocol.messages import CompanionStatus, RoundAnnouncement, decode, encode
 from simhost.events import EventLog
 from simhost.report import max_distance_m
 from simhost.sensor import RoundTracks
-from simhost.sensor_service import SensorService
+from simhost.sensor_service import PutFn, SensorService
 
 NOT_READY_STATES = frozenset({"starting", "waiting_vehicle", "waiting_guided", "stopped"})
+
+AnnounceFilter = Callable[[bytes, PutFn], None]
+"""``filter(payload, put)`` replaces one announcement put (it may hold it back, drop it, ...)."""
 
 
 class ConductorError(RuntimeError):
@@ -149,6 +157,14 @@ class RoundResult:
     resends: int = 0
 
 
+RoundStartHook = Callable[[RoundPlan], None]
+RoundEndHook = Callable[[RoundPlan, RoundResult], None]
+
+
+def _filtered(f: AnnounceFilter, put: PutFn) -> PutFn:
+    return lambda payload: f(payload, put)
+
+
 class Conductor:
     """Round clock of one run on a Zenoh session; see the module docstring."""
 
@@ -185,8 +201,31 @@ class Conductor:
         self._restarted: set[int] = set()
         self.counters: dict[str, int] = {"status_received": 0, "status_rejected": 0}
         self._round_pub: Any = None
+        self._announce_filters: list[AnnounceFilter] = []
+        self._round_start_hooks: list[RoundStartHook] = []
+        self._round_end_hooks: list[RoundEndHook] = []
         self._subs: list[Any] = []
         self._links: dict[int, Any] = {}
+
+    # ---- hook points -----------------------------------------------------------------------
+
+    def add_announce_filter(self, f: AnnounceFilter) -> None:
+        """Route every later announcement put through ``f`` (filters added later run first)."""
+        self._announce_filters.append(f)
+
+    def on_round_start(self, hook: RoundStartHook) -> None:
+        """Call ``hook(plan)`` before each round is announced (not counted in its wall time)."""
+        self._round_start_hooks.append(hook)
+
+    def on_round_end(self, hook: RoundEndHook) -> None:
+        """Call ``hook(plan, result)`` after each round's result is made."""
+        self._round_end_hooks.append(hook)
+
+    def _announce(self, payload: bytes) -> None:
+        put: PutFn = self._round_pub.put
+        for f in self._announce_filters:
+            put = _filtered(f, put)
+        put(payload)
 
     # ---- zenoh side ------------------------------------------------------------------------
 
@@ -338,6 +377,8 @@ class Conductor:
         return np.stack([self.vehicles[k].position_xy for k in sorted(self.vehicles)])
 
     def run_round(self, plan: RoundPlan) -> RoundResult:
+        for start_hook in self._round_start_hooks:
+            start_hook(plan)
         t0 = self._clock()
         # With withheld emitter numbers the announcement names only the known emitters too, so
         # the receivers identify the others from their angles alone (paper section 4.2).
@@ -354,7 +395,7 @@ class Conductor:
             hidden_emitters=len(plan.emitters) - len(named),
         )
         self.sensor.begin_round(ann, plan.emitters)
-        self._round_pub.put(encode(ann))
+        self._announce(encode(ann))
         self.events.log(
             "round_start", round=plan.round, emitters=plan.emitters, receivers=plan.receivers
         )
@@ -381,7 +422,7 @@ class Conductor:
             resends += 1
             self.counters["resends"] = self.counters.get("resends", 0) + 1
             self.events.log("round_resend", round=plan.round, missing=missing, n=resends)
-            self._round_pub.put(encode(ann))
+            self._announce(encode(ann))
             self.sensor.publish_round(missing)
             next_resend = now + float(period or math.inf)
         with self._cond:
@@ -431,6 +472,8 @@ class Conductor:
             max_live_vs_planned_m=lvp,
             wall_s=result.wall_s,
         )
+        for end_hook in self._round_end_hooks:
+            end_hook(plan, result)
         return result
 
     def close(self) -> None:

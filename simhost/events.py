@@ -1,53 +1,43 @@
-"""``events.jsonl``: one JSON object per line, ``{"t_s": <since start>, "event": <name>, ...}``."""
+"""``events.jsonl``: the simhost's event log, one JSON object per line.
+
+The record shape is :mod:`protocol.eventlog`'s, shared with the companions' logs: ``t`` (unix
+seconds), ``t_s`` (seconds since the log opened), ``level``, ``event``, the log's source fields
+(a mission passes ``run``) and the event's fields. Every record is kept in memory too
+(``events``), in the form written.
+"""
 
 from __future__ import annotations
 
-import json
-import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
+
+from protocol.eventlog import JsonLines
 
 
 class EventLog:
     """Thread-safe JSON-lines event log; keeps the events in memory too (``events``)."""
 
     def __init__(
-        self, path: Path | None = None, *, clock: Callable[[], float] = time.monotonic
+        self,
+        path: Path | None = None,
+        *,
+        clock: Callable[[], float] = time.monotonic,
+        **source: Any,
     ) -> None:
-        self._clock = clock
-        self._t0 = clock()
-        self._lock = threading.Lock()
-        self._file: IO[str] | None = open(path, "w") if path is not None else None  # noqa: SIM115
-        self.events: list[dict[str, Any]] = []
+        stream = open(path, "w") if path is not None else None  # noqa: SIM115
+        self._out = JsonLines(stream, source=source, keep=True, close_stream=True, clock=clock)
+        self.events: list[dict[str, Any]] = self._out.records  # type: ignore[assignment]
 
     def __call__(self, event: str, fields: dict[str, Any] | None = None, /, **kw: Any) -> None:
         self.log(event, **(fields or {}), **kw)
 
-    def log(self, event: str, **fields: Any) -> None:
-        rec = {"t_s": round(self._clock() - self._t0, 6), "event": event, **fields}
-        line = json.dumps(rec, default=_default)
-        with self._lock:
-            self.events.append(rec)
-            if self._file is not None:
-                self._file.write(line + "\n")
-                self._file.flush()
+    def log(self, event: str, /, *, level: str = "info", **fields: Any) -> None:
+        self._out.write(event, level, **fields)
 
     def count(self, event: str) -> int:
-        with self._lock:
-            return sum(1 for e in self.events if e["event"] == event)
+        return sum(1 for e in list(self.events) if e["event"] == event)
 
     def close(self) -> None:
-        with self._lock:
-            if self._file is not None:
-                self._file.close()
-                self._file = None
-
-
-def _default(obj: object) -> object:
-    if hasattr(obj, "tolist"):
-        return obj.tolist()  # type: ignore[no-any-return]
-    if isinstance(obj, tuple | set | frozenset):
-        return list(obj)
-    return repr(obj)
+        self._out.close()

@@ -1,4 +1,4 @@
-"""``emcon-simhost mission``: run a live SITL mission with ten companion processes.
+"""``emcon-simhost mission``: run a live SITL mission with a companion process per drone.
 
 Examples::
 
@@ -15,7 +15,19 @@ import sys
 import time
 
 from protocol.ids import DEFAULT_BASE_PORT
-from simhost.mission import MissionConfig, MissionError, run_mission
+from simhost import faults
+from simhost.mission import (
+    CompanionsConfig,
+    ConductorConfig,
+    FaultsConfig,
+    FleetConfig,
+    MissionConfig,
+    MissionError,
+    NetworkConfig,
+    PlanConfig,
+    SensorConfig,
+    run_mission,
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -83,89 +95,57 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="re-send a round's announcement and missing observations this often while reports "
         "are missing [1 predict, 5 probe]",
     )
-    f.add_argument(
-        "--kill-companion",
-        action="append",
-        default=[],
-        metavar="K@ROUND[:restart]",
-        help="SIGKILL companion K before round ROUND (0-based); restart: start it again",
-    )
-    f.add_argument(
-        "--cut-mavlink",
-        action="append",
-        default=[],
-        metavar="K@ROUND",
-        help="close vehicle K's MAVLink connections before round ROUND",
-    )
-    f.add_argument(
-        "--attack-mavlink",
-        action="append",
-        default=[],
-        metavar="K@ROUND:KIND",
-        help="a third process sends malformed (or, with --signing, forged) MAVLink to vehicle K",
-    )
-    f.add_argument(
-        "--restart-router",
-        metavar="ROUND[:DOWN_S]",
-        help="run emcon-simhost router as a child process and SIGKILL/restart it before ROUND",
-    )
-    f.add_argument(
-        "--fault-observations",
-        metavar="loss=P,dup=P,delay=P,stale=P,reorder=P",
-        help="lose, duplicate, delay, replay stale observations; reorder announcements",
-    )
-    f.add_argument(
-        "--fuzz-zenoh",
-        type=int,
-        default=0,
-        metavar="N",
-        help="before every round put N malformed payloads on the round, bearings, status keys",
-    )
+    faults.add_arguments(f)  # one option per fault kind (simhost/faults/)
 
 
 def config_from_args(args: argparse.Namespace) -> MissionConfig:
+    """The mission's configuration from a parsed command line; :class:`FaultSpecError` (a
+    ValueError naming the option) for a bad fault option."""
     return MissionConfig(
-        start=args.start,
-        explore=args.explore,
-        algorithm=args.algorithm,
-        schedule_file=args.schedule,
-        rounds=args.rounds,
-        dynamics=args.dynamics,
-        noise_deg=args.noise_deg,
-        miss_probability=args.miss_probability,
-        hide_emitter_ids=args.hide_emitter_ids,
-        signing=args.signing,
-        secure_zenoh=args.secure_zenoh,
-        spawn=not args.no_spawn,
-        base_port=args.base_port,
+        network=NetworkConfig(
+            run=args.run,
+            zenoh_listen=args.zenoh_listen,
+            router=args.router,
+            secure_zenoh=args.secure_zenoh,
+            signing=args.signing,
+            vehicle_host=args.vehicle_host,
+            base_port=args.base_port,
+            gcs_udp=args.gcs_udp,
+        ),
+        sensor=SensorConfig(
+            noise_deg=args.noise_deg,
+            miss_probability=args.miss_probability,
+            hide_emitter_ids=args.hide_emitter_ids,
+            seed=args.seed,
+        ),
+        companions=CompanionsConfig(
+            spawn=not args.no_spawn,
+            extra_args=tuple(args.companion_arg),
+            timeout_s=args.companion_timeout_s,
+        ),
+        fleet=FleetConfig(dynamics=args.dynamics, altitude_m=args.altitude_m),
+        conductor=ConductorConfig(
+            round_timeout_s=args.round_timeout_s, resend_after_s=args.resend_after_s
+        ),
+        faults=FaultsConfig(faults=faults.from_args(args), seed=args.seed),
+        plan=PlanConfig(
+            start=args.start,
+            explore=args.explore,
+            algorithm=args.algorithm,
+            schedule_file=args.schedule,
+            rounds=args.rounds,
+            generations=args.generations,
+            population=args.population,
+            seed=args.seed,
+        ),
         out_dir=args.out,
         json_path=args.json_path,
-        seed=args.seed,
-        run=args.run,
-        zenoh_listen=args.zenoh_listen,
-        router=args.router,
-        altitude_m=args.altitude_m,
-        round_timeout_s=args.round_timeout_s,
-        companion_timeout_s=args.companion_timeout_s,
-        companion_args=tuple(args.companion_arg),
-        gcs_udp=args.gcs_udp,
-        vehicle_host=args.vehicle_host,
-        plan_generations=args.generations,
-        plan_population=args.population,
-        resend_after_s=args.resend_after_s,
-        kill_companion=tuple(args.kill_companion),
-        cut_mavlink=tuple(args.cut_mavlink),
-        attack_mavlink=tuple(args.attack_mavlink),
-        restart_router=args.restart_router,
-        fault_observations=args.fault_observations,
-        fuzz_zenoh=args.fuzz_zenoh,
     )
 
 
 def run(args: argparse.Namespace) -> int:
     try:
-        cfg = config_from_args(args)
-        cfg.fault_plan()  # parse the fault options now: bad ones exit 2
+        cfg = config_from_args(args)  # parses the fault options: bad ones exit 2
     except ValueError as exc:
         print(f"emcon-simhost mission: {exc}", file=sys.stderr)
         return 2

@@ -8,14 +8,22 @@ mission. It listens on explicit endpoints only (loopback by default), multicast 
 
 Stops on SIGINT/SIGTERM (session closed). ``--zenoh-config FILE`` starts from a JSON5 config
 (TLS, user/password, access control); ``--listen`` endpoints are set on top.
+
+:class:`RouterProcess` runs it as a child process a mission can SIGKILL and restart
+(``--restart-router``).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import signal
+import socket
+import subprocess
 import sys
 import threading
+import time
+from pathlib import Path
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -61,3 +69,53 @@ def run(args: argparse.Namespace) -> int:
         session.close()
     print("zenoh router stopped", flush=True)
     return 0
+
+
+class RouterProcess:
+    """``emcon-simhost router`` as a child process on one endpoint (restartable)."""
+
+    def __init__(self, endpoint: str, log_path: Path) -> None:
+        self.endpoint = endpoint
+        self.log_path = log_path
+        self.proc: subprocess.Popen[bytes] | None = None
+        self.starts = 0
+
+    def start(self, timeout_s: float = 20.0) -> None:
+        """Start the router and wait until it accepts TCP connections."""
+        with self.log_path.open("ab") as log:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-m", "simhost.cli", "router", "--listen", self.endpoint],
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+            )
+        self.starts += 1
+        host, _, port = self.endpoint.split("/", 1)[1].rpartition(":")
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:  # listening?
+            if self.proc.poll() is not None:
+                raise RuntimeError(
+                    f"router exited with {self.proc.returncode}; see {self.log_path}"
+                )
+            with contextlib.suppress(OSError), socket.create_connection((host, int(port)), 0.2):
+                return
+            time.sleep(0.05)
+        raise RuntimeError(f"router not listening on {self.endpoint} after {timeout_s} s")
+
+    def kill(self) -> None:
+        """SIGKILL (no goodbye to anyone)."""
+        p = self.proc
+        if p is not None and p.poll() is None:
+            p.send_signal(signal.SIGKILL)
+            p.wait(5.0)
+
+    def stop(self) -> None:
+        """SIGTERM, then SIGKILL after 5 s."""
+        p = self.proc
+        if p is not None and p.poll() is None:
+            p.terminate()
+            try:
+                p.wait(5.0)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(5.0)

@@ -11,6 +11,9 @@
   listen this round, or a target the vehicle never reaches are answered with an error reply and
   counted.
 
+Hook point: :meth:`SensorService.add_publish_filter` puts a :data:`PublishFilter` between every
+round observation and its bearings publisher (fault injection: lose, duplicate, delay, replay).
+
 Probe queries are answered in the queryable callback, which zenoh-python runs on a dispatch thread
 of its own per drone (a callback handler each), so a slow vehicle never stalls another drone's
 probes nor the session's network threads. A query that arrives before its vehicle has applied the
@@ -45,6 +48,13 @@ from simhost.sensor import Reading, RoundTracks, SensorError, SensorModel
 
 log = logging.getLogger(__name__)
 
+PutFn = Callable[[bytes], None]
+"""Puts one payload on a key (a publisher's ``put``)."""
+
+PublishFilter = Callable[[int, bytes, PutFn], None]
+"""``filter(receiver, payload, put)`` replaces one bearings put: it may call ``put(payload)``
+once (pass), never (lose), twice (duplicate), later from a timer (delay) or with other bytes."""
+
 
 class SensedVehicle(Protocol):
     """What the sensor needs from a simulated vehicle (``simhost.vehicles.SimVehicle``)."""
@@ -53,6 +63,10 @@ class SensedVehicle(Protocol):
     def position_xy(self) -> np.ndarray: ...
 
     def wait_for_target(self, target_ned: tuple[float, float, float], timeout_s: float) -> bool: ...
+
+
+def _filtered(f: PublishFilter, k: int, put: PutFn) -> PutFn:
+    return lambda payload: f(k, payload, put)
 
 
 def to_bearings(readings: Iterable[Reading]) -> tuple[Bearing, ...]:
@@ -89,6 +103,7 @@ class SensorService:
         self.counters: Counter[str] = Counter()
         self.probes_per_uav: Counter[int] = Counter()
         self._publishers: dict[int, Any] = {}
+        self._publish_filters: list[PublishFilter] = []
         self._queryables: list[Any] = []
         self._closed = False
 
@@ -120,6 +135,16 @@ class SensorService:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+    def add_publish_filter(self, f: PublishFilter) -> None:
+        """Route every later bearings put through ``f`` (filters added later run first)."""
+        self._publish_filters.append(f)
+
+    def _put_bearings(self, k: int, payload: bytes) -> None:
+        put: PutFn = self._publishers[k].put
+        for f in self._publish_filters:
+            put = _filtered(f, k, put)
+        put(payload)
 
     # ---- rounds ----------------------------------------------------------------------------
 
@@ -185,7 +210,7 @@ class SensorService:
             if obs is None:
                 self._on_event("observation_skipped", {"uav": k, "reason": "too few signals"})
                 continue
-            self._publishers[k].put(encode(obs))
+            self._put_bearings(k, encode(obs))
             self._count("observations_published")
             sent.append(k)
         return sent

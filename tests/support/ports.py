@@ -1,33 +1,9 @@
-"""Free loopback ports for tests that start servers (each test picks its own)."""
+"""Free loopback ports for tests that start servers (each test picks its own).
+
+The same functions the reliability campaign uses (:mod:`simhost.ports`)."""
 
 from __future__ import annotations
 
-import random
-import socket
+from simhost.ports import free_base_port, free_port
 
-
-def _is_free(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    return True
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that nothing listens on right now."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def free_base_port(count: int, stride: int = 10, low: int = 20000, high: int = 60000) -> int:
-    """A base port B with B + stride*i free for every i in range(count) (simhost vehicles)."""
-    rnd = random.Random()
-    for _ in range(500):
-        base = rnd.randrange(low, high - stride * count)
-        if all(_is_free(base + stride * i) for i in range(count)):
-            return base
-    raise RuntimeError(f"no free base port for {count} ports with stride {stride}")
+__all__ = ["free_base_port", "free_port"]

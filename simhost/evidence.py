@@ -1,0 +1,135 @@
+"""Evidence from a finished mission's outputs, for the reliability checks of each fault.
+
+A :class:`CaseRun` is one mission of the campaign (:mod:`simhost.reliability`): its output
+directory, exit code, captured output and ``report.json``. The helpers read what the mission
+left there: every companion's JSON log lines, the targets each companion sent per round, crash
+evidence, the distinct usable targets in ``mission.tlog``, the fault records.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from simhost.reliability import Case
+
+FLOAT32_M = 1e-5  # float32 resolution of positions near 100 m is about 7.6e-6 m
+
+
+@dataclass
+class CaseRun:
+    case: Case
+    out: Path
+    returncode: int
+    stdout: str
+    stderr: str
+    report: dict[str, Any] | None
+    rows: list[dict[str, Any]] = field(default_factory=list)
+
+    @property
+    def rep(self) -> dict[str, Any]:
+        return self.report or {}
+
+    @property
+    def injected(self) -> dict[str, Any]:
+        """``report.faults.injected``: injection counts of every fault."""
+        return dict(self.rep.get("faults", {}).get("injected", {}))
+
+    @property
+    def counters(self) -> dict[str, Any]:
+        return dict(self.rep.get("counters", {}))
+
+    def fault_events(self, kind: str) -> list[dict[str, Any]]:
+        """``report.faults.events`` records of one fault (``"kill_companion"``, ...)."""
+        return [e for e in self.rep.get("faults", {}).get("events", []) if e.get("fault") == kind]
+
+
+def companion_events(out: Path) -> dict[int, list[dict[str, Any]]]:
+    """Every JSON log line of every ``companion-K.log`` (restarted companions append)."""
+    events: dict[int, list[dict[str, Any]]] = {}
+    for path in sorted(out.glob("companion-*.log")):
+        k = int(path.stem.split("-")[1])
+        rows = []
+        for line in path.read_text(errors="replace").splitlines():
+            try:
+                rows.append(json.loads(line))
+            except ValueError:
+                rows.append({"event": "non_json_line", "text": line[:300]})
+        events[k] = rows
+    return events
+
+
+def actions_per_round(out: Path) -> Counter[tuple[int, int]]:
+    """How many targets each companion sent per round (``target_sent`` log lines)."""
+    c: Counter[tuple[int, int]] = Counter()
+    for k, evs in companion_events(out).items():
+        for e in evs:
+            if e.get("event") == "target_sent":
+                c[(k, int(e["round"]))] += 1
+    return c
+
+
+def crashes(run: CaseRun) -> list[str]:
+    """Crash evidence: the mission failed, a traceback or an internal error in a companion."""
+    found = []
+    if run.returncode not in (0, 3) or run.report is None:
+        found.append(f"mission exit {run.returncode}: {run.stderr[-500:]}")
+    if "Traceback" in run.stderr:
+        found.append("traceback in the mission's stderr")
+    for k, evs in companion_events(run.out).items():
+        for e in evs:
+            if e.get("event") == "internal_error" or "Traceback" in e.get("text", ""):
+                found.append(f"companion {k}: {e}")
+    return found
+
+
+def tlog_distinct_targets(out: Path) -> dict[int, int]:
+    """Distinct usable SET_POSITION_TARGET_LOCAL_NED values sent as a companion (compid 191,
+    local NED, position-only mask, finite and in range) per sysid."""
+    from protocol.mavlink import read_tlog
+
+    seen: dict[int, set[tuple[float, float, float]]] = {}
+    for rec in read_tlog(out / "mission.tlog"):
+        m = rec.msg
+        if (
+            m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"
+            and m.get_srcComponent() == 191
+            and m.coordinate_frame == 1
+            and m.type_mask == 0x0DF8
+        ):
+            xyz = (float(m.x), float(m.y), float(m.z))
+            # usable targets only: an attacker's rejected NaN / huge ones are not actions
+            if all(math.isfinite(v) and abs(v) <= 1e4 for v in xyz) and xyz[2] <= 0:
+                seen.setdefault(int(m.get_srcSystem()), set()).add(xyz)
+    return {s: len(v) for s, v in seen.items()}
+
+
+def undisturbed_error_m(rep: dict[str, Any]) -> float:
+    """Final max error of the undisturbed mission: the plan's float32 prediction."""
+    from simhost.report import max_distance_m
+
+    return float(max_distance_m(rep["planned_mission_final_xy"], rep["desired_xy"]))
+
+
+def live_equals_plan(rep: dict[str, Any]) -> bool:
+    """Every round ended where the planner predicted (within float32 resolution)."""
+    return all(
+        r["max_live_vs_planned_m"] is not None and r["max_live_vs_planned_m"] <= FLOAT32_M
+        for r in rep["rounds"]
+    )
+
+
+def at_most_one_action(run: CaseRun) -> tuple[int, int]:
+    """(rounds with more than one action of one drone, total actions)."""
+    acts = actions_per_round(run.out)
+    return sum(1 for n in acts.values() if n > 1), sum(acts.values())
+
+
+def receiver_in(rep: dict[str, Any], uav: int, rnd: int) -> bool:
+    """Drone ``uav`` listened in round ``rnd``."""
+    return any(r["round"] == rnd and uav in r["receivers"] for r in rep["rounds"])

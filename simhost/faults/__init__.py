@@ -1,0 +1,109 @@
+"""Fault injection for live missions: what ``emcon-simhost mission`` can break on purpose.
+
+Every fault is one class in one module of this package (a :class:`~simhost.faults.base.Fault`:
+its option, parsing, checks, actions on the mission's hook points, report entries and
+reliability checks), seeded and scheduled by round so a run can be repeated exactly:
+
+* ``--kill-companion K@R[:restart]`` (:mod:`.kill`): SIGKILL companion K before round R;
+  ``restart`` starts it again and waits until it is back before round R + 1.
+* ``--cut-mavlink K@R`` (:mod:`.cut`): close every MAVLink connection of vehicle K.
+* ``--attack-mavlink K@R:KIND`` (:mod:`.attack`): a third process (``python -m simhost.faults
+  attack``) sends malformed or, with ``--signing``, forged MAVLink to vehicle K.
+* ``--restart-router R[:DOWN_S]`` (:mod:`.router`): SIGKILL the router child process, restart it.
+* ``--fault-observations loss=P,dup=P,delay=P,stale=P,reorder=P[,delay_max_s=S]``
+  (:mod:`.observations`): lose, duplicate, delay, replay observations; reorder announcements.
+* ``--fuzz-zenoh N`` (:mod:`.fuzz`): N malformed payloads per key before every round.
+
+The conductor re-sends a round's announcement and the missing receivers' observations every
+``--resend-after-s`` while reports are missing; companions drop the copies as duplicates.
+
+Adding a fault: a new module with a :class:`Fault` subclass, and one line in :data:`FAULTS`.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Mapping
+from typing import Any
+
+from simhost.faults.attack import AttackMavlink
+from simhost.faults.base import (
+    CompanionControl,
+    Evidence,
+    Fault,
+    FaultContext,
+    FaultSet,
+    FaultSpecError,
+    RowKind,
+)
+from simhost.faults.cut import CutMavlink
+from simhost.faults.fuzz import ZenohFuzz
+from simhost.faults.kill import KillCompanion
+from simhost.faults.observations import ObservationFaults
+from simhost.faults.router import RestartRouter
+
+#: Every fault kind, in the order of their options and of their actions within a round.
+FAULTS: tuple[type[Fault], ...] = (
+    KillCompanion,
+    CutMavlink,
+    AttackMavlink,
+    RestartRouter,
+    ObservationFaults,
+    ZenohFuzz,
+)
+
+__all__ = [
+    "FAULTS",
+    "AttackMavlink",
+    "CompanionControl",
+    "CutMavlink",
+    "Evidence",
+    "Fault",
+    "FaultContext",
+    "FaultSet",
+    "FaultSpecError",
+    "KillCompanion",
+    "ObservationFaults",
+    "RestartRouter",
+    "RowKind",
+    "ZenohFuzz",
+    "add_arguments",
+    "config_values",
+    "from_args",
+    "parse_options",
+    "row_kinds",
+]
+
+
+def add_arguments(group: argparse._ActionsContainer) -> None:
+    """Every fault's option (the mission CLI's "fault injection" group)."""
+    for kind in FAULTS:
+        kind.add_argument(group)
+
+
+def parse_options(values: Mapping[str, Any]) -> tuple[Fault, ...]:
+    """The faults of option values keyed by destination (``{"kill_companion": ["3@5"]}``);
+    :class:`FaultSpecError` naming the option for a bad one, ``KeyError``-free for missing ones.
+    """
+    unknown = set(values) - {k.dest() for k in FAULTS}
+    if unknown:
+        raise FaultSpecError(f"unknown fault options {sorted(unknown)}")
+    out: list[Fault] = []
+    for kind in FAULTS:
+        out.extend(kind.from_value(values.get(kind.dest(), kind.default)))
+    return tuple(out)
+
+
+def from_args(args: argparse.Namespace) -> tuple[Fault, ...]:
+    """The faults of a parsed mission command line."""
+    return parse_options({k.dest(): getattr(args, k.dest()) for k in FAULTS})
+
+
+def config_values(faults: tuple[Fault, ...]) -> dict[str, Any]:
+    """The fault options as ``MissionConfig.to_dict()`` shows them (keyed by destination)."""
+    return {k.dest(): k.config_value([f for f in faults if type(f) is k]) for k in FAULTS}
+
+
+def row_kinds() -> dict[str, tuple[type[Fault], RowKind]]:
+    """Every reliability row: ``{row: (fault class, RowKind)}``."""
+    return {row: (k, rk) for k in FAULTS for row, rk in k.rows.items()}

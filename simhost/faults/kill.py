@@ -1,0 +1,133 @@
+"""``--kill-companion K@R[:restart]``: SIGKILL companion K just before round R is announced.
+
+With ``restart`` a new companion K is started at once, and after round R the mission waits until
+it is alive, ready and subscribed before round R + 1 (it misses round R and rejoins at the next
+one). Without, the companion stays dead: the conductor lists it as ``absent`` in every round it
+would have listened in, and ``report.faults.never_back`` names it.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, ClassVar
+
+from simhost.evidence import FLOAT32_M, at_most_one_action, receiver_in
+from simhost.faults.base import Evidence, Fault, FaultContext, FaultSpecError, RowKind
+from simhost.faults.spec import check_drone_round, parse_at
+
+if TYPE_CHECKING:
+    from simhost.evidence import CaseRun
+    from simhost.mission.config import MissionConfig
+
+
+@dataclass
+class KillCompanion(Fault):
+    uav: int
+    round: int
+    restart: bool
+
+    option: ClassVar[str] = "--kill-companion"
+    metavar: ClassVar[str] = "K@ROUND[:restart]"
+    help: ClassVar[str] = (
+        "SIGKILL companion K before round ROUND (0-based); restart: start it again"
+    )
+    repeatable: ClassVar[bool] = True
+    plan_key: ClassVar[str] = "kills"
+    rows: ClassVar[dict[str, RowKind]] = {
+        "kill_restart": RowKind("companion SIGKILLed and restarted"),
+        "kill_never_back": RowKind(
+            "companion SIGKILLed, never restarted", final_as_undisturbed=False
+        ),
+    }
+
+    @classmethod
+    def parse(cls, text: Any) -> KillCompanion:
+        k, r, opt = parse_at(cls.option, str(text))
+        if opt not in (None, "restart"):
+            raise FaultSpecError(f"{cls.option}: option must be 'restart', got {opt!r}")
+        return cls(k, r, opt == "restart")
+
+    def check(self, n_drones: int, n_rounds: int, cfg: MissionConfig) -> None:
+        check_drone_round(self, n_drones, n_rounds)
+        if not cfg.companions.spawn:
+            raise FaultSpecError(f"{self.option} needs companions started by the mission")
+
+    def install(self, ctx: FaultContext) -> None:
+        self._killed_at: float | None = None
+
+    def before_round(self, r: int, ctx: FaultContext) -> None:
+        if r != self.round:
+            return
+        if ctx.companions is None:
+            raise FaultSpecError(f"{self.option} needs companions started by the mission")
+        t0 = time.monotonic()
+        pid = ctx.companions.kill(self.uav)
+        down = ctx.wait(lambda: self.uav not in ctx.conductor.alive, 5.0)
+        rec: dict[str, Any] = {
+            "uav": self.uav,
+            "round": self.round,
+            "pid": pid,
+            "restart": self.restart,
+            "seen_down_s": round(time.monotonic() - t0, 3) if down else None,
+        }
+        if self.restart:
+            rec["new_pid"] = ctx.companions.spawn(self.uav)
+            self._killed_at = t0
+        else:
+            ctx.never_back.add(self.uav)
+        ctx.record("kill_companion", **rec)
+
+    def after_round(self, r: int, ctx: FaultContext) -> None:
+        """After the kill round: wait until the restarted companion is back for the next."""
+        if r != self.round or self._killed_at is None or r + 1 >= ctx.n_rounds:
+            return
+        k, t0, self._killed_at = self.uav, self._killed_at, None
+        missing = ctx.conductor.wait_companions([k], ctx.ready_timeout_s)
+        not_ready = ctx.conductor.wait_companions_ready([k], ctx.ready_timeout_s)
+        unmatched = ctx.sensor.wait_subscribers([k], ctx.ready_timeout_s)
+        ctx.record(
+            "companion_rejoined",
+            uav=k,
+            before_round=r + 1,
+            back=not (missing or not_ready or unmatched),
+            restart_to_ready_s=round(time.monotonic() - t0, 3),
+        )
+
+    @classmethod
+    def evaluate(cls, row: str, run: CaseRun, checks: dict[str, bool]) -> Evidence:
+        rep = run.rep
+        if row == "kill_restart":
+            kills = [e for e in run.fault_events("kill_companion") if e["restart"]]
+            back = run.fault_events("companion_rejoined")
+            checks["killed and restarted"] = bool(kills) and len(back) == len(kills)
+            checks["rejoined at the next round"] = all(e["back"] for e in back)
+            absent_rounds = {(k, r["round"]) for r in rep["rounds"] for k in r.get("absent", [])}
+            checks["absent only in the kill round"] = absent_rounds == {
+                (e["uav"], e["round"]) for e in kills if receiver_in(rep, e["uav"], e["round"])
+            }
+            multi, _ = at_most_one_action(run)
+            checks["at most one action per (uav, round)"] = multi == 0
+            happened = "; ".join(
+                f"FY{e['uav']:02d} killed before round {e['round']}, back and ready after "
+                f"{b['restart_to_ready_s']} s, reported from round {b['before_round']}"
+                for e, b in zip(kills, back, strict=False)
+            )
+            return Evidence(happened, len(kills), multi)
+        kills = [e for e in run.fault_events("kill_companion") if not e["restart"]]
+        gone = {e["uav"] for e in kills}
+        absent = set(rep["summary"].get("companions_absent", []))
+        checks["killed"] = bool(kills)
+        checks["the report names the absent companion"] = absent == gone and bool(gone)
+        checks["the others follow the plan until the kill"] = all(
+            r["max_live_vs_planned_m"] <= FLOAT32_M
+            for r in rep["rounds"]
+            if r["round"] < min(e["round"] for e in kills)
+        )
+        happened = "; ".join(
+            f"FY{e['uav']:02d} killed before round {e['round']}; mission finished "
+            f"{rep['summary']['rounds_completed']} rounds, companions_absent "
+            f"{rep['summary']['companions_absent']}"
+            for e in kills
+        )
+        return Evidence(happened, len(kills), 0)

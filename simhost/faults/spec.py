@@ -1,0 +1,26 @@
+"""Parsing and range checks shared by the fault options (``K@ROUND[:WORD]``)."""
+
+from __future__ import annotations
+
+import re
+from typing import Any
+
+from simhost.faults.base import FaultSpecError
+
+_AT = re.compile(r"^(\d+)@(\d+)(?::(\w+))?$")
+
+
+def parse_at(option: str, text: str) -> tuple[int, int, str | None]:
+    """``K@ROUND[:WORD]`` as (K, ROUND, WORD or None); FaultSpecError naming the option."""
+    m = _AT.match(text.strip())
+    if not m:
+        raise FaultSpecError(f"{option}: expected K@ROUND[:WORD], got {text!r}")
+    return int(m.group(1)), int(m.group(2)), m.group(3)
+
+
+def check_drone_round(fault: Any, n_drones: int | None, n_rounds: int) -> None:
+    """The fault's ``uav`` (unless ``n_drones`` is None) and ``round`` exist in the mission."""
+    if n_drones is not None and not 0 <= fault.uav < n_drones:
+        raise FaultSpecError(f"{fault}: drone {fault.uav} outside 0..{n_drones - 1}")
+    if not 0 <= fault.round < n_rounds:
+        raise FaultSpecError(f"{fault}: round {fault.round} outside 0..{n_rounds - 1}")

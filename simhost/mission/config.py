@@ -1,0 +1,184 @@
+"""The mission's configuration: nested frozen dataclasses, built once by the CLI.
+
+:class:`MissionConfig` groups what ``emcon-simhost mission`` takes by the part that uses it:
+:class:`NetworkConfig` (Zenoh and MAVLink endpoints), :class:`SensorConfig` (the bearing model),
+:class:`CompanionsConfig` (the child processes), :class:`FleetConfig` (the simulated vehicles),
+:class:`ConductorConfig` (the round clock), :class:`FaultsConfig` (the parsed
+:class:`~simhost.faults.Fault` objects) and :class:`PlanConfig` (the schedule).
+:meth:`MissionConfig.to_dict` flattens it to the keys ``report.json``'s ``config`` and the
+``mission_start`` event have always had.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+from protocol.geometry import PAPER_FORMATION, Formation
+from protocol.ids import DEFAULT_BASE_PORT, vehicle_url
+
+if TYPE_CHECKING:
+    from simhost.faults import Fault
+    from simhost.sensor import SensorModel
+
+DEFAULT_ZENOH_PORT = 7447
+
+
+class MissionError(RuntimeError):
+    """The mission could not run (bad configuration, companions never came up, ...)."""
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """Where everything talks: the run's Zenoh keys, the router, the vehicles' MAVLink ports."""
+
+    run: str = "mission"  # Zenoh key chunk emcon/<run>/...
+    zenoh_listen: str = f"tcp/127.0.0.1:{DEFAULT_ZENOH_PORT}"  # the embedded router's endpoint
+    router: str | None = None  # an external router to join instead
+    secure_zenoh: bool = False  # user/password and per-companion ACL on the embedded router
+    signing: bool = False  # MAVLink 2 signing (a fresh key in out_dir)
+    vehicle_host: str = "127.0.0.1"  # address the vehicles' TCP servers listen on
+    base_port: int = DEFAULT_BASE_PORT  # FY0k listens on base_port + 10 k
+    gcs_udp: str | None = None  # HOST:PORT of a ground station to stream to
+
+    def vehicle_url(self, k: int) -> str:
+        """MAVLink URL of drone ``k``'s vehicle (companions and the ground station use it)."""
+        return vehicle_url(self.vehicle_host, self.base_port, k)
+
+    def gcs_udp_address(self) -> tuple[str, int] | None:
+        if not self.gcs_udp:
+            return None
+        host, _, port = self.gcs_udp.rpartition(":")
+        return host or "127.0.0.1", int(port)
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """The bearing sensor (:class:`simhost.sensor.SensorModel`)."""
+
+    noise_deg: float = 0.0  # bearing noise standard deviation
+    miss_probability: float = 0.0  # chance a signal is missed
+    hide_emitter_ids: bool = False  # withhold every emitter number but FY00's and FY01's
+    seed: int = 1
+
+    def model(self) -> SensorModel:
+        import numpy as np
+
+        from simhost.sensor import SensorModel
+
+        return SensorModel(
+            noise_std_rad=float(np.radians(self.noise_deg)),
+            miss_probability=self.miss_probability,
+            hide_emitter_ids=self.hide_emitter_ids,
+            seed=self.seed,
+        )
+
+
+@dataclass(frozen=True)
+class CompanionsConfig:
+    """The ``emcon-companion`` child processes."""
+
+    spawn: bool = True  # False: companions run elsewhere; the mission waits for them
+    extra_args: tuple[str, ...] = ()  # appended to every companion's command line
+    timeout_s: float = 30.0  # to come up (alive, ready, subscribed), also after a restart
+
+
+@dataclass(frozen=True)
+class FleetConfig:
+    """The simulated vehicles."""
+
+    dynamics: str = "instant"  # "instant" | "kinematic"
+    altitude_m: float = 10.0  # take-off altitude
+
+
+@dataclass(frozen=True)
+class ConductorConfig:
+    """The round clock."""
+
+    round_timeout_s: float = 10.0  # wait this long for a round's reports
+    resend_after_s: float | None = None  # None: 1 s in predict mode, 5 s in probe mode
+
+
+@dataclass(frozen=True)
+class FaultsConfig:
+    """The faults to inject (parsed :class:`~simhost.faults.Fault` objects, in option order)."""
+
+    faults: tuple[Fault, ...] = ()
+    seed: int = 1
+
+
+@dataclass(frozen=True)
+class PlanConfig:
+    """The schedule: planned (GA-IADNS, GA, round-robin) or loaded from a file."""
+
+    start: str = "table9"  # table9 | random:<fraction>:<seed> | FILE
+    explore: str = "predict"
+    algorithm: str = "ga-iadns"
+    schedule_file: str | None = None
+    rounds: int | None = None  # N_adj; None: the default (30)
+    generations: int | None = None
+    population: int | None = None
+    seed: int = 1
+
+
+@dataclass(frozen=True)
+class MissionConfig:
+    """Everything ``emcon-simhost mission`` takes; see :mod:`simhost.mission_cli`."""
+
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    companions: CompanionsConfig = field(default_factory=CompanionsConfig)
+    fleet: FleetConfig = field(default_factory=FleetConfig)
+    conductor: ConductorConfig = field(default_factory=ConductorConfig)
+    faults: FaultsConfig = field(default_factory=FaultsConfig)
+    plan: PlanConfig = field(default_factory=PlanConfig)
+    formation: Formation = field(default=PAPER_FORMATION)
+    out_dir: str = "out/mission"
+    json_path: str | None = None  # also write report.json here
+
+    @property
+    def run(self) -> str:
+        return self.network.run
+
+    def to_dict(self) -> dict[str, Any]:
+        """The flat dict of the mission's settings (the keys report readers know)."""
+        from simhost.faults import config_values
+
+        n, s, c, p = self.network, self.sensor, self.companions, self.plan
+        d: dict[str, Any] = {
+            "start": p.start,
+            "explore": p.explore,
+            "algorithm": p.algorithm,
+            "schedule_file": p.schedule_file,
+            "rounds": p.rounds,
+            "dynamics": self.fleet.dynamics,
+            "noise_deg": s.noise_deg,
+            "miss_probability": s.miss_probability,
+            "hide_emitter_ids": s.hide_emitter_ids,
+            "signing": n.signing,
+            "secure_zenoh": n.secure_zenoh,
+            "spawn": c.spawn,
+            "base_port": n.base_port,
+            "out_dir": self.out_dir,
+            "json_path": self.json_path,
+            "seed": p.seed,
+            "run": n.run,
+            "zenoh_listen": n.zenoh_listen,
+            "router": n.router,
+            "altitude_m": self.fleet.altitude_m,
+            "round_timeout_s": self.conductor.round_timeout_s,
+            "companion_timeout_s": c.timeout_s,
+            "companion_args": list(c.extra_args),
+            "gcs_udp": n.gcs_udp,
+            "vehicle_host": n.vehicle_host,
+            "plan_generations": p.generations,
+            "plan_population": p.population,
+            "formation": {"radius_m": self.formation.radius_m, "n_circle": self.formation.n_circle},
+            "resend_after_s": self.conductor.resend_after_s,
+            **config_values(self.faults.faults),
+        }
+        if s.seed != p.seed:
+            d["sensor_seed"] = s.seed
+        if self.faults.seed != p.seed:
+            d["faults_seed"] = self.faults.seed
+        return d
