@@ -198,3 +198,50 @@ def test_rounds_collect_reports_and_report_a_late_companion(
         assert np.allclose(res2.live_xy, table9_xy())  # nobody moved
     finally:
         companions.close()
+
+
+def test_hook_points_see_every_put_and_every_round(
+    fleet: Fleet,
+    simhost_side: tuple[SensorService, Conductor, EventLog],
+    zenoh_client: Callable[..., zenoh.Session],
+) -> None:
+    """The publish and announce filters replace each put (here: FY03's first observation is
+    lost, so the conductor re-sends it); round hooks run before the announcement and after the
+    result."""
+    sensor, conductor, _ = simhost_side
+    companions = FakeCompanions(zenoh_client(), list(range(10)), silent=set())
+    calls: list[tuple[Any, ...]] = []
+    lost: list[int] = []
+
+    def bearings_filter(k: int, payload: bytes, put: Callable[[bytes], None]) -> None:
+        calls.append(("bearings", k, decode(payload, BearingObservation).round))
+        if k == 3 and not lost:
+            lost.append(k)
+            return
+        put(payload)
+
+    def announce_filter(payload: bytes, put: Callable[[bytes], None]) -> None:
+        calls.append(("announce", decode(payload, RoundAnnouncement).round))
+        put(payload)
+
+    sensor.add_publish_filter(bearings_filter)
+    conductor.add_announce_filter(announce_filter)
+    conductor.on_round_start(lambda p: calls.append(("start", p.round)))
+    conductor.on_round_end(lambda p, r: calls.append(("end", p.round, sorted(r.reports))))
+    conductor.resend_after_s = 0.2
+    try:
+        assert conductor.wait_companions(range(10), timeout_s=5.0) == []
+        assert sensor.wait_subscribers(range(2, 10), timeout_s=5.0) == []
+        plan = round_plans([(0, 1, 4)], 10)[0]
+        res = conductor.run_round(plan)
+    finally:
+        companions.close()
+    receivers = [2, 3, 5, 6, 7, 8, 9]
+    assert res.late == [] and sorted(res.reports) == receivers and res.resends >= 1
+    assert calls[:2] == [("start", 0), ("announce", 0)]
+    assert calls[2 : 2 + len(receivers)] == [("bearings", k, 0) for k in receivers]
+    assert ("bearings", 3, 0) in calls[2 + len(receivers) :]  # the re-send went through it too
+    assert calls.count(("announce", 0)) == 1 + res.resends
+    assert calls[-1] == ("end", 0, receivers)
+    # the lost put never arrived, the re-sent ones did
+    assert len(companions.seen[3]) == calls.count(("bearings", 3, 0)) - 1 >= 1

@@ -1,10 +1,11 @@
-"""Fault-injection pieces (``simhost/faults.py``) against real parts: fault options parse or fail
-clearly, fuzzed payloads are always rejected by the decoder, the observation fault wrapper loses,
+"""Fault-injection pieces (``simhost/faults/``) against real parts: fault options parse or fail
+clearly, fuzzed payloads are always rejected by the decoder, the observation fault filter loses,
 duplicates, delays and replays as configured (seeded), and the third-process MAVLink attack is
 counted by a real vehicle server without moving the drone."""
 
 from __future__ import annotations
 
+import argparse
 import json
 import random
 import subprocess
@@ -25,7 +26,9 @@ from protocol.messages import (
     decode,
     decode_any,
 )
-from simhost import faults
+from simhost import faults, mission_cli
+from simhost.faults import attack, fuzz
+from simhost.mission import MissionConfig, NetworkConfig
 from simhost.vehicles import SimVehicle, VehicleServer
 from tests.support.ports import free_port
 
@@ -34,19 +37,29 @@ pytestmark = pytest.mark.integration
 TYPES = {"round": RoundAnnouncement, "bearings": BearingObservation, "status": CompanionStatus}
 
 
+def _config(signing: bool = False, **net: object) -> MissionConfig:
+    return MissionConfig(network=NetworkConfig(signing=signing, **net))  # type: ignore[arg-type]
+
+
 def test_fault_options_parse_and_bad_ones_name_the_text() -> None:
-    plan = faults.plan_from_options(
-        kill_companion=["3@5:restart", "6@2"],
-        cut_mavlink=["4@1"],
-        attack_mavlink=["2@3:malformed"],
-        restart_router="7:0.5",
-        fault_observations="loss=0.1,dup=0.2",
+    parsed = faults.parse_options(
+        {
+            "kill_companion": ["3@5:restart", "6@2"],
+            "cut_mavlink": ["4@1"],
+            "attack_mavlink": ["2@3:malformed"],
+            "restart_router": "7:0.5",
+            "fault_observations": "loss=0.1,dup=0.2",
+        }
     )
-    assert plan.kills == (faults.KillSpec(3, 5, True), faults.KillSpec(6, 2, False))
-    assert plan.router_restart == faults.RouterRestartSpec(7, 0.5)
-    assert plan.observations.loss == 0.1 and plan.observations.dup == 0.2
-    assert not plan.empty
-    plan.check(10, 8, signing=False)
+    kills = [f for f in parsed if isinstance(f, faults.KillCompanion)]
+    assert kills == [faults.KillCompanion(3, 5, True), faults.KillCompanion(6, 2, False)]
+    assert [f.text for f in kills] == ["3@5:restart", "6@2"]
+    assert faults.RestartRouter(7, 0.5) in parsed
+    obs = next(f for f in parsed if isinstance(f, faults.ObservationFaults))
+    assert obs.loss == 0.1 and obs.dup == 0.2 and obs.active
+    fault_set = faults.FaultSet(parsed)
+    assert not fault_set.empty and fault_set.needs_router_process
+    fault_set.check(10, 8, _config())
     for kw, bad in (
         ({"kill_companion": ["3@x"]}, "3@x"),
         ({"kill_companion": ["3@5:later"]}, "later"),
@@ -56,27 +69,66 @@ def test_fault_options_parse_and_bad_ones_name_the_text() -> None:
         ({"restart_router": "soon"}, "soon"),
     ):
         with pytest.raises(faults.FaultSpecError, match=bad):
-            faults.plan_from_options(**kw)
+            faults.parse_options(kw)
     with pytest.raises(faults.FaultSpecError, match="drone 12"):
-        faults.plan_from_options(cut_mavlink=["12@1"]).check(10, 8, signing=False)
+        faults.FaultSet(faults.parse_options({"cut_mavlink": ["12@1"]})).check(10, 8, _config())
     with pytest.raises(faults.FaultSpecError, match="needs --signing"):
-        faults.plan_from_options(attack_mavlink=["2@1:forged"]).check(10, 8, signing=False)
+        attack = faults.parse_options({"attack_mavlink": ["2@1:forged"]})
+        faults.FaultSet(attack).check(10, 8, _config())
+    faults.FaultSet(attack).check(10, 8, _config(signing=True))
+    with pytest.raises(faults.FaultSpecError, match="do not pass --router"):
+        restart = faults.parse_options({"restart_router": "2"})
+        faults.FaultSet(restart).check(10, 8, _config(router="tcp/127.0.0.1:1"))
+    # zero probabilities and --fuzz-zenoh 0 inject nothing
+    idle = faults.parse_options({"fault_observations": "delay_max_s=1", "fuzz_zenoh": 0})
+    assert faults.FaultSet(idle).empty
+
+
+def test_the_mission_cli_builds_fault_options_from_the_registry() -> None:
+    parser = argparse.ArgumentParser()
+    mission_cli.add_arguments(parser)
+    args = parser.parse_args(
+        ["--kill-companion", "3@5:restart", "--fuzz-zenoh", "4", "--restart-router", "2:0.5"]
+    )
+    cfg = mission_cli.config_from_args(args)
+    d = cfg.to_dict()
+    assert d["kill_companion"] == ["3@5:restart"] and d["fuzz_zenoh"] == 4
+    assert d["restart_router"] == "2:0.5" and d["cut_mavlink"] == []
+    assert d["fault_observations"] is None
+    report = faults.FaultSet(cfg.faults.faults).report(faults.FAULTS)
+    assert report["plan"] == {
+        "kills": [{"uav": 3, "round": 5, "restart": True}],
+        "cuts": [],
+        "attacks": [],
+        "router_restart": {"round": 2, "down_s": 0.5},
+        "observations": faults.ObservationFaults().report(),
+        "fuzz_zenoh": 4,
+    }
+    for fault in faults.FAULTS:  # every option is on the command line, in its group
+        assert any(fault.option in a.option_strings for a in parser._actions), fault.option
 
 
 @pytest.mark.parametrize("kind", ["round", "bearings", "status"])
 def test_fuzzed_payloads_are_all_rejected(kind: str) -> None:
     rng = random.Random(7)
-    valid = faults._valid_examples("r1", 3)[kind]
+    valid = fuzz.valid_examples("r1", 3, 10)[kind]
     decode_any(valid)  # the template itself is valid
     made = 0
     for _ in range(400):
-        p = faults.malformed_payload(kind, valid, rng, 10)
+        p = fuzz.malformed_payload(kind, valid, rng, 10)
         if p is None:
             continue
         made += 1
         with pytest.raises(ProtocolError):
             decode(p, TYPES[kind], n_drones=10)
     assert made > 300
+
+
+@pytest.mark.parametrize("n_drones", [3, 5, 50])
+def test_fuzz_templates_fit_any_formation_size(n_drones: int) -> None:
+    for k in range(n_drones):
+        for kind, valid in fuzz.valid_examples("r1", k, n_drones).items():
+            decode(valid, TYPES[kind], n_drones=n_drones)  # valid for this formation
 
 
 class _Pub:
@@ -87,17 +139,16 @@ class _Pub:
         self.puts.append((time.monotonic(), bytes(payload)))
 
 
-def test_observation_fault_wrapper_is_seeded_and_counts() -> None:
+def test_observation_fault_filter_is_seeded_and_counts() -> None:
     def run(seed: int) -> tuple[Counter[str], list[int]]:
-        spec = faults.ObservationFaultSpec(loss=0.2, dup=0.2, delay=0.2, stale=0.2, delay_max_s=0.1)
-        of = faults.ObservationFaults(spec, seed)
+        of = faults.ObservationFaults(loss=0.2, dup=0.2, delay=0.2, stale=0.2, delay_max_s=0.1)
+        of.reset(seed)
         inner = _Pub()
-        pub = of._wrap(inner, "bearings")
         for r in range(60):
-            pub.put(json.dumps({"round": r, "x": 1}).encode())
+            of.filter_bearings(3, json.dumps({"round": r, "x": 1}).encode(), inner.put)
         time.sleep(0.3)
         of.close()
-        return of.counters, [json.loads(p)["round"] for _, p in inner.puts]
+        return Counter(of.counters()), [json.loads(p)["round"] for _, p in inner.puts]
 
     c1, rounds1 = run(5)
     c2, rounds2 = run(5)
@@ -115,6 +166,22 @@ def test_observation_fault_wrapper_is_seeded_and_counts() -> None:
     assert c1["observations_stale_replayed"] > 0
     # nothing lost is delivered: rounds seen are at most those not lost, plus old ones replayed
     assert len(delivered) <= 60 - c1["observations_lost"] + c1["observations_stale_replayed"]
+
+
+def test_announcement_filter_holds_back_reordered_announcements() -> None:
+    of = faults.ObservationFaults(reorder=0.5)
+    of.reset(2)
+    inner = _Pub()
+    t0 = time.monotonic()
+    for r in range(40):
+        of.filter_announcement(json.dumps({"round": r}).encode(), inner.put)
+    time.sleep(0.4)
+    of.close()
+    c = of.counters()
+    assert 0 < c["announcements_reordered"] == c["announcement_reordered_delivered"] < 40
+    assert len(inner.puts) == 40  # each once: held ones later
+    late = [t - t0 for t, _ in inner.puts[40 - c["announcements_reordered"] :]]
+    assert min(late) >= 0.9 * faults.observations.REORDER_DELAY_S
 
 
 @pytest.fixture
@@ -156,7 +223,7 @@ def test_malformed_attack_from_a_third_process_is_counted_and_harmless(
         check=True,
     )
     sent = json.loads(proc.stdout.splitlines()[-1])["sent"]
-    expected = faults.expected_vehicle_counts("malformed", sent, signing=False)
+    expected = attack.expected_vehicle_counts("malformed", sent, signing=False)
     deadline = time.monotonic() + 3
     while time.monotonic() < deadline:
         delta = {k: v.counters.get(k, 0) - before.get(k, 0) for k in expected}

@@ -1,0 +1,92 @@
+"""The nested mission configuration: built once from the command line, flattened by
+``to_dict()`` to the keys report readers know (those of the demo's golden ``events.jsonl``),
+with the fault options as given."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+import pytest
+
+from simhost import faults, mission_cli
+from simhost.mission import MissionConfig, NetworkConfig, PlanConfig, SensorConfig
+
+pytestmark = pytest.mark.unit
+
+# The keys (in order) of report.json's config / the mission_start event before the redesign.
+FLAT_KEYS = [
+    "start",
+    "explore",
+    "algorithm",
+    "schedule_file",
+    "rounds",
+    "dynamics",
+    "noise_deg",
+    "miss_probability",
+    "hide_emitter_ids",
+    "signing",
+    "secure_zenoh",
+    "spawn",
+    "base_port",
+    "out_dir",
+    "json_path",
+    "seed",
+    "run",
+    "zenoh_listen",
+    "router",
+    "altitude_m",
+    "round_timeout_s",
+    "companion_timeout_s",
+    "companion_args",
+    "gcs_udp",
+    "vehicle_host",
+    "plan_generations",
+    "plan_population",
+    "formation",
+    "resend_after_s",
+    "kill_companion",
+    "cut_mavlink",
+    "attack_mavlink",
+    "restart_router",
+    "fault_observations",
+    "fuzz_zenoh",
+]
+
+
+def _cfg(*argv: str) -> MissionConfig:
+    p = argparse.ArgumentParser()
+    mission_cli.add_arguments(p)
+    return mission_cli.config_from_args(p.parse_args(list(argv)))
+
+
+def test_cli_config_flattens_to_the_known_keys() -> None:
+    cfg = _cfg(
+        "--rounds", "8", "--seed", "3", "--signing", "--vehicle-host", "0.0.0.0",
+        "--companion-arg=--log-level=debug", "--cut-mavlink", "3@2", "--fuzz-zenoh", "2",
+    )  # fmt: skip
+    d = cfg.to_dict()
+    assert list(d) == FLAT_KEYS
+    assert d["rounds"] == 8 and d["seed"] == 3 and d["signing"] is True
+    assert d["companion_args"] == ["--log-level=debug"]
+    assert d["cut_mavlink"] == ["3@2"] and d["fuzz_zenoh"] == 2 and d["kill_companion"] == []
+    assert cfg.network.vehicle_url(3) == "tcp:0.0.0.0:5790"
+    assert cfg.sensor.seed == cfg.plan.seed == cfg.faults.seed == 3
+    assert [type(f) for f in cfg.faults.faults] == [faults.CutMavlink, faults.ZenohFuzz]
+    assert list(MissionConfig().to_dict()) == FLAT_KEYS  # the defaults too
+
+
+def test_parts_are_frozen_and_differing_seeds_are_shown() -> None:
+    cfg = MissionConfig(plan=PlanConfig(seed=2), sensor=SensorConfig(seed=5))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.network.run = "x"  # type: ignore[misc]
+    d = cfg.to_dict()
+    assert d["seed"] == 2 and d["sensor_seed"] == 5 and "faults_seed" in d
+    assert NetworkConfig(gcs_udp=":14551").gcs_udp_address() == ("127.0.0.1", 14551)
+
+
+def test_bad_fault_options_name_the_option() -> None:
+    with pytest.raises(faults.FaultSpecError, match="--cut-mavlink"):
+        _cfg("--cut-mavlink", "3@2:later")
+    with pytest.raises(faults.FaultSpecError, match="--restart-router"):
+        _cfg("--restart-router", "2:100")
