@@ -15,6 +15,7 @@ import argparse
 import sys
 import time
 
+from protocol.geometry import PAPER_FORMATION
 from simhost import mission_cli
 
 
@@ -26,7 +27,7 @@ def main(argv: list[str] | None = None) -> int:
         args.out = f"out/demo-{args.explore}"
     print(
         f"emcon demo: live mission, start {args.start}, {args.algorithm}, explore {args.explore}, "
-        f"10 companion processes; outputs in {args.out}/",
+        f"{PAPER_FORMATION.n_drones} companion processes; outputs in {args.out}/",
         flush=True,
     )
     t0 = time.monotonic()

@@ -53,8 +53,11 @@ class KillCompanion(Fault):
         if not cfg.companions.spawn:
             raise FaultSpecError(f"{self.option} needs companions started by the mission")
 
+    def __post_init__(self) -> None:
+        self._killed_at: float | None = None  # set while a restarted companion is awaited
+
     def install(self, ctx: FaultContext) -> None:
-        self._killed_at: float | None = None
+        self._killed_at = None
 
     def before_round(self, r: int, ctx: FaultContext) -> None:
         if r != self.round:
