@@ -246,7 +246,10 @@ class FaultSet:
             f.check(n_drones, n_rounds, cfg)
 
     def install(self, ctx: FaultContext) -> None:
-        """Install every fault and hook the set onto ``ctx.conductor``'s round start and end."""
+        """Install every fault and hook the set onto ``ctx.conductor``'s round start and end
+        (once: a second call does nothing)."""
+        if self.ctx is not None:
+            return
         self.ctx = ctx
         for f in self.faults:
             f.install(ctx)

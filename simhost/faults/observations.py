@@ -28,12 +28,12 @@ from simhost.evidence import (
     tlog_distinct_targets,
 )
 from simhost.faults.base import Evidence, Fault, FaultContext, FaultSpecError, RowKind
-from simhost.sensor_service import PutFn
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
     from simhost.evidence import CaseRun
+    from simhost.sensor_service import PutFn
 
 REORDER_DELAY_S = 0.15
 
