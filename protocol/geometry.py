@@ -12,6 +12,12 @@ Frames
 * **MAVLink local NED** (``*_ned``): north = y, east = x, down = -altitude, origin at the start
   point. Only the MAVLink adapter and the vehicle simulator use it.
 
+Formations
+----------
+:class:`Formation` holds every drone's desired place: a circle (the paper's, FY00 at the centre;
+its closed forms and tables apply) or any points with FY00 at the origin and FY01 on +x
+(:meth:`Formation.from_points`). Text forms: :mod:`protocol.formation_spec`.
+
 Bearing angle (paper assumption 2)
 ----------------------------------
 At receiver p, the angle turned counter-clockwise from the line p->lo (the lower-numbered emitter)
@@ -21,12 +27,13 @@ to the line p->hi (the higher-numbered one), in [0, 2*pi).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from protocol.ids import REFERENCE_IDS
+from protocol.ids import MAX_DRONES, REFERENCE_IDS
 
 TWO_PI = 2.0 * math.pi
 
@@ -46,32 +53,269 @@ class InvalidDroneId(ValueError):
         )
 
 
-@dataclass(frozen=True)
-class Formation:
-    """The desired formation: FY00 at the centre, ``n_circle`` drones evenly on a circle.
+#: A formation has at least FY00, FY01 and two more drones (one to emit while another receives).
+MIN_DRONES = 4
+#: A circle has FY00 and at least four drones on it (``Formation(n_circle >= 4)``, as always).
+MIN_CIRCLE_DRONES = 5
+#: Two desired places closer than this fraction of the formation's size (the largest distance of a
+#: drone from FY00) are refused as duplicates: 0.1 m for a 100 m formation.
+MIN_SEPARATION_FRACTION = 1e-3
 
-    FY0k (k = 1..n_circle) sits at radius ``radius_m`` and polar angle ``2*pi*(k-1)/n_circle``.
-    The paper's case is ``Formation(radius_m=100.0, n_circle=9)`` (40 degree spacing).
+
+class InvalidFormation(ValueError):
+    """Desired places that do not make a formation.
+
+    ``entry`` names what was wrong as a path: ``"desired_xy[3]"`` for one drone's place,
+    ``"desired_xy"`` for the list as a whole, ``"n_circle"`` / ``"radius_m"`` for a circle's
+    parameters; ``reason`` says why; ``source`` (optional) is the file or spec it came from.
     """
 
-    radius_m: float = 100.0
-    n_circle: int = 9
+    def __init__(self, entry: str, reason: str, source: str | None = None) -> None:
+        self.entry = entry
+        self.reason = reason
+        self.source = source
+        where = f"{source}: " if source else ""
+        super().__init__(f"{where}{entry}: {reason}")
 
-    def __post_init__(self) -> None:
-        if not (isinstance(self.n_circle, int) and self.n_circle >= 4):
-            raise ValueError(f"n_circle must be an integer >= 4, got {self.n_circle!r}")
-        if not (math.isfinite(self.radius_m) and self.radius_m > 0):
-            raise ValueError(f"radius_m must be finite and > 0, got {self.radius_m!r}")
+
+class NotACircle(ValueError):
+    """A circle-only quantity (radius, spacing, ``n_circle``, the paper's Tables 7-8, polar
+    errors) asked of a formation that is not a circle. Callers check :attr:`Formation.is_circle`."""
+
+    def __init__(self, what: str, formation: Formation) -> None:
+        self.what = what
+        self.formation = formation
+        super().__init__(
+            f"{what} is defined for circle formations only, and {formation!r} is not a circle"
+        )
+
+
+PointError = Callable[[str, str], Exception]
+
+
+def check_points(
+    value: object, name: str, count: int | None = None, error: PointError = InvalidFormation
+) -> FloatArray:
+    """``value`` as an (N, 2) float array of finite (x, y) points, else ``error(entry, reason)``
+    naming the first bad entry (``f"{name}[3]"``) or the list (``name``). ``count`` (optional) is
+    the required N. Booleans and strings are not numbers here."""
+    if isinstance(value, str | bytes) or not isinstance(value, Sequence | np.ndarray):
+        raise error(name, f"must be a list of [x, y] points, got {_short(value)}")
+    rows = list(value)
+    if count is not None and len(rows) != count:
+        raise error(name, f"needs {count} rows of [x, y] (one per drone FY00..), got {len(rows)}")
+    out = np.empty((len(rows), 2))
+    for i, row in enumerate(rows):
+        entry = f"{name}[{i}]"
+        if isinstance(row, str | bytes) or not isinstance(row, Sequence | np.ndarray):
+            raise error(entry, f"must be a point [x, y], got {_short(row)}")
+        if len(row) != 2:
+            raise error(entry, f"must be a point [x, y] (two numbers), got {_short(row)}")
+        for j, v in enumerate(row):
+            if isinstance(v, bool | np.bool_) or not isinstance(v, int | float | np.number):
+                raise error(entry, f"{'xy'[j]} must be a number in metres, got {_short(v)}")
+            if not math.isfinite(float(v)):
+                raise error(entry, f"{'xy'[j]} must be finite, got {v!r}")
+            out[i, j] = float(v)
+    return out + 0.0  # -0.0 -> 0.0, so equal places print and hash alike
+
+
+def _short(value: object, limit: int = 60) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _circle_places(radius_m: float, n_circle: int) -> FloatArray:
+    """FY00 at the origin, FY0k at ``radius_m`` and ``(k - 1) * 2*pi/n_circle``: each row computed
+    exactly as the circle-only Formation always did (one scalar ``polar_to_xy`` per drone), so its
+    places are bit-identical to it."""
+    spacing = TWO_PI / n_circle
+    rows = [polar_to_xy(0.0, 0.0)]
+    rows += [polar_to_xy(radius_m, (k - 1) * spacing) for k in range(1, n_circle + 1)]
+    return np.stack(rows)
+
+
+class Formation:
+    """The desired formation: the place of every drone FY0k (k = 0..n_drones-1) in the formation
+    frame (origin FY00, x east, y north, metres). Immutable and hashable (a cache key).
+
+    * **Circle** (the paper's kind): ``Formation(radius_m, n_circle)`` or ``Formation.circle(
+      n_drones, radius_m)``: FY00 at the centre, FY0k (k = 1..n_circle) at radius ``radius_m``
+      and polar angle ``2*pi*(k-1)/n_circle``. :data:`PAPER_FORMATION` is ``Formation(100.0, 9)``
+      = spec ``circle:10:100``. Circle-only attributes (:attr:`radius_m`, :attr:`n_circle`,
+      :attr:`spacing_rad`) and the paper's closed forms and tables apply.
+    * **Any points**: ``Formation.from_points(desired_xy)``, row k = FY0k. FY00 must be at
+      (0, 0) and FY01 on the +x axis (the two always-on references define the frame); 4 to
+      :data:`~protocol.ids.MAX_DRONES` drones, finite, no two closer than
+      :data:`MIN_SEPARATION_FRACTION` of :attr:`size_m`. Points that are exactly a circle's (as
+      ``Formation(radius_m, n_circle)`` computes them) give that circle. Circle-only attributes
+      raise :class:`NotACircle`.
+
+    The textual forms (``circle:N:R``, ``{"desired_xy": ...}``) are in
+    :mod:`protocol.formation_spec`.
+    """
+
+    __slots__ = ("_hash", "_key", "_n_circle", "_radius_m", "_xy")
+
+    _xy: FloatArray
+    _radius_m: float | None
+    _n_circle: int | None
+    _key: tuple[object, ...]
+    _hash: int
+
+    def __init__(self, radius_m: float = 100.0, n_circle: int = 9) -> None:
+        if not (isinstance(n_circle, int) and n_circle >= MIN_CIRCLE_DRONES - 1):
+            raise InvalidFormation("n_circle", f"must be an integer >= 4, got {n_circle!r}")
+        if n_circle + 1 > MAX_DRONES:
+            raise InvalidFormation(
+                "n_circle", f"{n_circle} + 1 drones exceed MAX_DRONES = {MAX_DRONES}"
+            )
+        if not (
+            isinstance(radius_m, int | float)
+            and not isinstance(radius_m, bool)
+            and math.isfinite(radius_m)
+            and radius_m > 0
+        ):
+            raise InvalidFormation("radius_m", f"must be finite and > 0, got {radius_m!r}")
+        r = float(radius_m)
+        self._set(_circle_places(r, n_circle), r, n_circle)
+
+    def _set(self, xy: FloatArray, radius_m: float | None, n_circle: int | None) -> None:
+        xy.setflags(write=False)
+        if radius_m is not None:
+            key: tuple[object, ...] = ("circle", radius_m, n_circle)
+        else:
+            key = ("points", tuple(xy.ravel().tolist()))
+        for name, value in (
+            ("_xy", xy),
+            ("_radius_m", radius_m),
+            ("_n_circle", n_circle),
+            ("_key", key),
+            ("_hash", hash(key)),
+        ):
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def circle(cls, n_drones: int, radius_m: float) -> Formation:
+        """The circle of ``n_drones`` drones in all (FY00 at the centre, ``n_drones - 1`` on the
+        circle): spec ``circle:N:R``. ``Formation.circle(10, 100.0) == PAPER_FORMATION``."""
+        if isinstance(n_drones, bool) or not isinstance(n_drones, int):
+            raise InvalidFormation("n_drones", f"must be an integer, got {n_drones!r}")
+        if not MIN_CIRCLE_DRONES <= n_drones <= MAX_DRONES:
+            raise InvalidFormation(
+                "n_drones",
+                f"a circle has {MIN_CIRCLE_DRONES}..{MAX_DRONES} drones (FY00 and at least 4 on "
+                f"the circle), got {n_drones}",
+            )
+        return cls(radius_m=radius_m, n_circle=n_drones - 1)
+
+    @classmethod
+    def from_points(cls, desired_xy: object) -> Formation:
+        """A formation of any desired places, row k = FY0k (see the class docstring); raises
+        :class:`InvalidFormation` naming the entry (``desired_xy[3]``)."""
+        name = "desired_xy"
+        xy = check_points(desired_xy, name)
+        n = xy.shape[0]
+        if n < MIN_DRONES:
+            raise InvalidFormation(
+                name, f"needs at least {MIN_DRONES} drones (FY00, FY01 and two more), got {n}"
+            )
+        if n > MAX_DRONES:
+            raise InvalidFormation(name, f"at most MAX_DRONES = {MAX_DRONES} drones, got {n}")
+        if xy[0, 0] != 0.0 or xy[0, 1] != 0.0:
+            raise InvalidFormation(
+                f"{name}[0]",
+                f"FY00 is the formation's origin: must be [0, 0], got {xy[0].tolist()}",
+            )
+        if xy[1, 1] != 0.0 or not xy[1, 0] > 0.0:
+            raise InvalidFormation(
+                f"{name}[1]",
+                f"FY01 sets the +x axis: must be [d, 0] with d > 0, got {xy[1].tolist()}",
+            )
+        _check_separation(xy, name)
+        if n >= MIN_CIRCLE_DRONES:
+            circle = cls(radius_m=float(xy[1, 0]), n_circle=n - 1)
+            if np.array_equal(circle._xy, xy):
+                return circle
+        f = cls.__new__(cls)
+        f._set(xy, None, None)
+        return f
+
+    # -- identity -------------------------------------------------------------------------------
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise AttributeError(f"Formation is immutable (cannot set {name!r})")
+
+    def __delattr__(self, name: str) -> None:
+        raise AttributeError(f"Formation is immutable (cannot delete {name!r})")
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Formation):
+            return NotImplemented
+        return self._key == other._key
+
+    def __hash__(self) -> int:
+        return self._hash
+
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        if self._radius_m is not None:
+            return (Formation, (self._radius_m, self._n_circle))
+        return (Formation.from_points, (self._xy.tolist(),))
+
+    def __repr__(self) -> str:
+        if self._radius_m is not None:
+            return f"Formation(radius_m={self._radius_m!r}, n_circle={self._n_circle!r})"
+        rows = ", ".join(f"[{x!r}, {y!r}]" for x, y in self._xy[:3].tolist())
+        return f"Formation.from_points([{rows}, ... {self.n_drones} drones])"
+
+    # -- kind and circle-only attributes ---------------------------------------------------------
 
     @property
-    def n_drones(self) -> int:
-        """Number of drones including the centre one."""
-        return self.n_circle + 1
+    def is_circle(self) -> bool:
+        """True for the paper's kind (FY00 at the centre of a circle of evenly spaced drones)."""
+        return self._radius_m is not None
+
+    @property
+    def radius_m(self) -> float:
+        """Circle radius; :class:`NotACircle` otherwise."""
+        if self._radius_m is None:
+            raise NotACircle("radius_m", self)
+        return self._radius_m
+
+    @property
+    def n_circle(self) -> int:
+        """Drones on the circle (``n_drones - 1``); :class:`NotACircle` otherwise."""
+        if self._n_circle is None:
+            raise NotACircle("n_circle", self)
+        return self._n_circle
 
     @property
     def spacing_rad(self) -> float:
         """Central angle between neighbouring circle drones (the paper's 2*pi/9)."""
         return TWO_PI / self.n_circle
+
+    # -- every formation --------------------------------------------------------------------------
+
+    @property
+    def n_drones(self) -> int:
+        """Number of drones, FY00 included."""
+        return int(self._xy.shape[0])
+
+    @property
+    def baseline_m(self) -> float:
+        """|FY01 - FY00|, the reference baseline (the radius of a circle): the unit of
+        ``random:<fraction>`` starts."""
+        return float(self._xy[1, 0])
+
+    @property
+    def size_m(self) -> float:
+        """Largest distance of a desired place from FY00."""
+        return float(np.max(np.sqrt(self._xy[:, 0] ** 2 + self._xy[:, 1] ** 2)))
+
+    @property
+    def min_separation_m(self) -> float:
+        """Smallest distance between two desired places."""
+        return _min_separation(self._xy)[0]
 
     @property
     def ids(self) -> range:
@@ -79,6 +323,7 @@ class Formation:
 
     @property
     def circle_ids(self) -> range:
+        """Every drone but FY00 (the circle's drones for a circle)."""
         return range(1, self.n_drones)
 
     @property
@@ -104,23 +349,51 @@ class Formation:
         return k
 
     def desired_polar(self, drone_id: int) -> tuple[float, float]:
-        """Desired ``(rho_m, theta_rad)`` of a drone; FY00 is ``(0, 0)``."""
+        """Desired ``(rho_m, theta_rad)`` of a drone, theta in [0, 2*pi); FY00 is ``(0, 0)``."""
         k = self.check_id(drone_id)
         if k == 0:
             return 0.0, 0.0
-        return self.radius_m, (k - 1) * self.spacing_rad
+        if self._radius_m is not None:
+            return self._radius_m, (k - 1) * self.spacing_rad
+        x, y = self._xy[k].tolist()
+        return math.hypot(x, y), float(wrap_2pi(math.atan2(y, x)))
 
     def desired_xy(self, drone_id: int) -> FloatArray:
-        """Desired position of a drone in the formation frame, shape (2,)."""
-        rho_m, theta_rad = self.desired_polar(drone_id)
-        return polar_to_xy(rho_m, theta_rad)
+        """Desired position of a drone in the formation frame, shape (2,) (a fresh array)."""
+        return self._xy[self.check_id(drone_id)].copy()
 
     def all_desired_xy(self) -> FloatArray:
-        """Desired positions of every drone, shape (n_drones, 2), row k is FY0k."""
-        return np.stack([self.desired_xy(k) for k in self.ids])
+        """Desired positions of every drone, shape (n_drones, 2), row k is FY0k (a fresh array)."""
+        return self._xy.copy()
 
 
-PAPER_FORMATION = Formation(radius_m=100.0, n_circle=9)
+def _min_separation(xy: FloatArray) -> tuple[float, int, int]:
+    """Smallest pairwise distance and its pair ``(j, k)``, j < k, the first such k."""
+    d = xy[:, None, :] - xy[None, :, :]
+    dist = np.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2)
+    dist[np.tril_indices(len(xy))] = np.inf  # keep j < k
+    j, k = np.unravel_index(int(np.argmin(dist)), dist.shape)
+    return float(dist[j, k]), int(j), int(k)
+
+
+def _check_separation(xy: FloatArray, name: str) -> None:
+    size = float(np.max(np.sqrt(xy[:, 0] ** 2 + xy[:, 1] ** 2)))
+    limit = MIN_SEPARATION_FRACTION * size
+    d = xy[:, None, :] - xy[None, :, :]
+    dist = np.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2)
+    dist[np.triu_indices(len(xy))] = np.inf  # row k: only j < k
+    close = np.nonzero(np.min(dist, axis=1) < limit)[0]
+    if close.size == 0:
+        return
+    k = int(close[0])
+    j = int(np.argmin(dist[k]))
+    if dist[k, j] == 0.0:
+        raise InvalidFormation(f"{name}[{k}]", f"duplicates {name}[{j}] ({xy[j].tolist()})")
+    raise InvalidFormation(
+        f"{name}[{k}]",
+        f"is {dist[k, j]:.3g} m from {name}[{j}]; desired places must be at least {limit:.3g} m "
+        f"apart ({MIN_SEPARATION_FRACTION:g} of the formation's size, {size:.6g} m)",
+    )
 
 
 def wrap_2pi(angle_rad: ArrayLike) -> FloatArray:
@@ -195,3 +468,7 @@ def local_xy_to_ned(local_xy: ArrayLike, altitude_m: float) -> tuple[float, floa
 def ned_to_local_xy(north_m: float, east_m: float) -> FloatArray:
     """MAVLink local NED (north, east) to vehicle-local (x east, y north)."""
     return np.array([float(east_m), float(north_m)])
+
+
+PAPER_FORMATION = Formation(radius_m=100.0, n_circle=9)
+"""The paper's formation, spec ``circle:10:100``: FY00 and nine drones on a 100 m circle."""
