@@ -48,21 +48,43 @@ def gauss_newton_fix(
 ) -> FloatArray:
     """Batched weighted least squares: p minimising sum_j w_j wrap(alpha_j(p) - target_j)^2.
 
-    Shapes: target (B, E), fy00 (B, 2), emitters (B, E, 2), weights (B, E), start (B, 2).
-    Levenberg-damped Gauss-Newton with the normal equations solved in closed form (2x2).
+    Shapes: target (B, E), fy00 (B, 2) (or broadcastable), emitters (B, E, 2), weights (B, E),
+    start (B, 2). Levenberg-damped Gauss-Newton with the normal equations solved in closed form
+    (2x2). Computed per angle slot on (B,) arrays with the operations of
+    :func:`companion.peje.angles.alpha_and_gradient` and sums over the slots left to right
+    (``np.sum`` over a short last axis adds in that order): bit-identical to the (B, E, 2) form
+    and to the scalar :func:`_gauss_newton_fix_1`, about twice as fast for large B.
     """
     p = np.array(start_xy, dtype=float, copy=True)
+    b = p.shape[0]
     tgt = np.asarray(target_alpha_rad, dtype=float)
-    w = np.asarray(weights, dtype=float)
+    em = np.asarray(emitters_xy, dtype=float)
+    w = np.broadcast_to(np.asarray(weights, dtype=float), tgt.shape)
+    f0 = np.broadcast_to(np.asarray(fy00_xy, dtype=float), (b, 2))
+    e = em.shape[-2]
+    ex = [np.broadcast_to(em[..., j, 0], (b,)) for j in range(e)]
+    ey = [np.broadcast_to(em[..., j, 1], (b,)) for j in range(e)]
+    tj = [tgt[..., j] for j in range(e)]
+    wj = [w[..., j] for j in range(e)]
+    f0x = f0[:, 0]
+    f0y = f0[:, 1]
+    px = p[:, 0]
+    py = p[:, 1]
     for _ in range(iterations):
-        alpha, g = alpha_and_gradient(p, fy00_xy, emitters_xy)
-        r = wrap_angle_diff(tgt - alpha)  # (B, E)
-        wg = w[..., None] * g  # (B, E, 2)
-        a11 = np.sum(wg[..., 0] * g[..., 0], axis=-1)
-        a12 = np.sum(wg[..., 0] * g[..., 1], axis=-1)
-        a22 = np.sum(wg[..., 1] * g[..., 1], axis=-1)
-        b1 = np.sum(wg[..., 0] * r, axis=-1)
-        b2 = np.sum(wg[..., 1] * r, axis=-1)
+        ux = f0x - px
+        uy = f0y - py
+        nu = ux**2 + uy**2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            gu_x = uy / nu
+            gu_y = ux / nu
+        a11, a12, a22, b1, b2 = _gn_terms(ux, uy, gu_x, gu_y, ex[0] - px, ey[0] - py, tj[0], wj[0])
+        for j in range(1, e):
+            t = _gn_terms(ux, uy, gu_x, gu_y, ex[j] - px, ey[j] - py, tj[j], wj[j])
+            a11 = a11 + t[0]
+            a12 = a12 + t[1]
+            a22 = a22 + t[2]
+            b1 = b1 + t[3]
+            b2 = b2 + t[4]
         lam = _DAMPING * (a11 + a22)
         a11 = a11 + lam
         a22 = a22 + lam
@@ -70,10 +92,34 @@ def gauss_newton_fix(
         with np.errstate(divide="ignore", invalid="ignore"):
             dx = (a22 * b1 - a12 * b2) / det
             dy = (a11 * b2 - a12 * b1) / det
-        step = np.stack([dx, dy], axis=-1)
-        step = np.where(np.isfinite(step), step, 0.0)
-        p = p + step
-    return p
+        px = px + np.where(np.isfinite(dx), dx, 0.0)
+        py = py + np.where(np.isfinite(dy), dy, 0.0)
+    return np.stack([px, py], axis=-1)
+
+
+def _gn_terms(
+    ux: FloatArray,
+    uy: FloatArray,
+    gu_x: FloatArray,
+    gu_y: FloatArray,
+    vx: FloatArray,
+    vy: FloatArray,
+    target: FloatArray,
+    w: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """One angle's terms of the normal equations (``w gx gx, w gx gy, w gy gy, w gx r, w gy r``)
+    with ``u = FY00 - p``, ``v = E_j - p``, ``gu = (uy, ux) / |u|^2``."""
+    alpha = np.arctan2(ux * vy - uy * vx, ux * vx + uy * vy)
+    alpha = np.where(alpha < 0, alpha + _TWO_PI, alpha)
+    nv = vx**2 + vy**2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gx = vy / nv - gu_x
+        gy = -vx / nv + gu_y
+    a = target - alpha
+    r = a + _TWO_PI * np.floor((math.pi - a) * _INV_TWO_PI)  # wrap_angle_diff
+    wgx = w * gx
+    wgy = w * gy
+    return wgx * gx, wgx * gy, wgy * gy, wgx * r, wgy * r
 
 
 def predict_targets_batch(

@@ -47,7 +47,7 @@ def simulate_round_batch(
     Returns the new local xy (C, N, 2).
     """
     out = local_xy.copy()
-    ci, ki = np.nonzero(table.receiver_mask[codes])
+    ci, ki = np.nonzero(table.receivers(codes))
     if ci.size == 0:
         return out
     slots = table.slot_emitter[codes[ci]]  # (B, 3)
