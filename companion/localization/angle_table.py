@@ -19,6 +19,11 @@ Table 8. ``alpha2(p) = arg(FY0X - p) - arg(FY00 - p)`` is the imaginary part of 
 function of p (``log((X - p)/(O - p))``), hence harmonic on the deviation disk as long as the disk
 holds neither emitter: by the maximum principle its extremes lie on the boundary circle. We sweep
 the boundary densely (deterministic) and polish each extreme with a bounded Brent search.
+
+Circles only. The tables exist because of the circle's rotational symmetry (everything depends on
+the offset ``k``); :func:`angle_table` and :func:`deviation_intervals` raise
+:class:`protocol.geometry.NotACircle` for any other formation, whose receivers use the
+consistency identifier (``companion.localization.identify_by_consistency``) instead.
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ from protocol.geometry import (
     PAPER_FORMATION,
     TWO_PI,
     Formation,
+    NotACircle,
     bearing_angle,
     polar_to_xy,
     wrap_pi,
@@ -41,6 +47,15 @@ from protocol.geometry import (
 
 #: Boundary samples of the deviation circle before the Brent polish.
 BOUNDARY_SAMPLES = 4096
+
+
+def require_circle(formation: Formation, what: str) -> None:
+    """:class:`NotACircle` unless ``formation`` is a circle (the paper's Tables 7-8 need one)."""
+    if not formation.is_circle:
+        raise NotACircle(
+            f"{what} (the paper's Tables 7-8; use identify_by_consistency on other formations)",
+            formation,
+        )
 
 
 def offset_of(formation: Formation, emitter: int, receiver: int) -> int:
@@ -100,7 +115,9 @@ class AngleTable:
 
 
 def angle_table(formation: Formation = PAPER_FORMATION) -> AngleTable:
-    """Table 7 for any formation (rows X = 2..n, columns Y = 2..n, X != Y)."""
+    """Table 7 for any circle (rows X = 2..n, columns Y = 2..n, X != Y); :class:`NotACircle`
+    for other formations."""
+    require_circle(formation, "angle_table")
     entries = []
     for x in formation.non_reference_ids:
         for y in formation.non_reference_ids:
@@ -198,11 +215,13 @@ def alpha_interval(formation: Formation, offset: int, deviation_m: float) -> Alp
 def deviation_intervals(
     formation: Formation = PAPER_FORMATION, deviation_m: float = 20.0
 ) -> DeviationIntervals:
-    """Table 8 for any formation: alpha2 range per nominal value, and the overlap bands.
+    """Table 8 for any circle: alpha2 range per nominal value, and the overlap bands
+    (:class:`NotACircle` for other formations).
 
     ``deviation_m`` must be finite, >= 0 and smaller than the distance from a receiver's place to
     its nearest possible emitter (the neighbour on the circle, and FY00).
     """
+    require_circle(formation, "deviation_intervals")
     if not (isinstance(deviation_m, int | float) and math.isfinite(deviation_m)):
         raise ValueError(f"deviation_m must be a finite number, got {deviation_m!r}")
     chord = 2.0 * formation.radius_m * math.sin(formation.spacing_rad / 2.0)

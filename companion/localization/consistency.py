@@ -12,7 +12,10 @@ are plausible:
 
 Unique survivor -> identified; several -> ambiguous with every candidate; none -> inconsistent.
 Hypotheses are pruned per track first (the two-angle fix with FY00, FY01 and that track alone must
-already be plausible), so the search stays small for any number of tracks.
+already be plausible, or be degenerate), so the search stays small for any number of tracks.
+
+Any formation: only desired places are used (no circle table), so this is the identifier for
+grids, lattices and V formations as well as circles (``docs/localization.md``).
 """
 
 from __future__ import annotations
@@ -97,6 +100,10 @@ def identify_consistent(
     al = np.stack([np.full(n_pool * len(alphas), obs.alpha1_rad), np.repeat(alphas, n_pool)], -1)
     fix = solve_batch(ref, em, al)
     ok, _, _ = _plausible(fix, desired, deviation_m, sigma, significance)
+    # A two-angle fix that is degenerate (the receiver concyclic or collinear with FY00, FY01
+    # and that candidate: common on grids and lattices) cannot rule the candidate out; the
+    # all-angles fix below decides.
+    ok |= fix.degenerate
     per_track = [
         [k for k, keep in zip(pool, ok[i * n_pool : (i + 1) * n_pool], strict=True) if keep]
         for i in range(len(alphas))

@@ -25,6 +25,7 @@ from companion.localization.angle_table import (
     DeviationIntervals,
     deviation_intervals,
     emitter_at_offset,
+    require_circle,
 )
 from companion.localization.errors import DegenerateGeometry
 from companion.localization.identification import (
@@ -87,7 +88,10 @@ def identify_hierarchical(
     noise_std_rad: float = 0.0,
     max_unknown: int = 3,
 ) -> Identification:
-    """Fig. 12 on a validated observation; uses at most ``max_unknown`` tracks, in given order."""
+    """Fig. 12 on a validated observation; uses at most ``max_unknown`` tracks, in given order.
+
+    Circles only (Tables 7-8): :class:`protocol.geometry.NotACircle` for other formations."""
+    require_circle(formation, "identify_hierarchical")
     sigma = alpha_noise_std(noise_std_rad)
     tol = ROUNDING_TOL_RAD + N_SIGMA * sigma
     intervals = cached_intervals(formation, deviation_m)

@@ -101,10 +101,11 @@ def observation_from_alphas(
         if isinstance(track, bool) or not isinstance(track, int):
             raise ValueError(f"track must be an int, got {track!r}")
         unknown.append((track, float(wrap_2pi(check_angle(f"alpha of track {track}", a)))))
-    if len(unknown) > formation.n_circle - 2:
+    n_unknown = len(formation.non_reference_ids) - 1  # every drone but FY00, FY01, the receiver
+    if len(unknown) > n_unknown:
         raise DuplicateEmitter(
             [t for t, _ in unknown],
-            f"cannot all be distinct: only {formation.n_circle - 2} unknown emitters exist",
+            f"cannot all be distinct: only {n_unknown} unknown emitters exist",
         )
     return AngleObservation(y, float(wrap_2pi(a1)), tuple(unknown))
 

@@ -39,6 +39,11 @@ so by default (``polish=True``) the result gets Newton steps on the two angle eq
 
 The system is degenerate when ``sin Gamma = 0``: K on the circle through FY00, FY01, FY0X (the two
 inscribed-angle circles coincide) or K at FY00. :class:`DegenerateGeometry` is raised there.
+
+Other formations. Eq. 4-9 need the circle (``r1 = r2`` and Eq. 5's ``gamma``): they are the fast
+path for :attr:`Formation.is_circle`. For any other formation :func:`trilaterate_many` solves the
+same two-angle problem with the general solver (:func:`companion.localization.locate.solve_batch`:
+the inversion closed form plus Levenberg-Marquardt, exact to rounding), same inputs and outputs.
 """
 
 from __future__ import annotations
@@ -72,7 +77,8 @@ def interior_angles(alpha_rad: ArrayLike) -> FloatArray:
 
 
 def central_angle(emitter: ArrayLike, formation: Formation = PAPER_FORMATION) -> FloatArray:
-    """Eq. 5: ``gamma = (X - 1) * 2*pi/n``, the central angle FY01-FY00-FY0X."""
+    """Eq. 5: ``gamma = (X - 1) * 2*pi/n``, the central angle FY01-FY00-FY0X (circles only:
+    :class:`protocol.geometry.NotACircle` otherwise)."""
     return (np.asarray(emitter, dtype=float) - 1.0) * formation.spacing_rad
 
 
@@ -86,7 +92,8 @@ def trilaterate_many(
     """Vectorised :func:`trilaterate`: broadcasts ``alpha1_rad``, ``alpha2_rad`` and ``emitter``.
 
     Returns ``(rho_m, theta_rad)`` arrays, theta in [0, 2*pi). Raises
-    :class:`DegenerateGeometry` naming the first degenerate element.
+    :class:`DegenerateGeometry` naming the first degenerate element. Eq. 4-9 on a circle, the
+    general solver on any other formation (module docstring).
     """
     a1 = wrap_2pi(check_angles("alpha1_rad", alpha1_rad))
     a2 = wrap_2pi(check_angles("alpha2_rad", alpha2_rad))
@@ -94,6 +101,8 @@ def trilaterate_many(
     for k in np.unique(x):
         check_unknown_emitter(formation, int(k), None)
     a1, a2, x = np.broadcast_arrays(a1, a2, x)
+    if not formation.is_circle:
+        return _general(a1, a2, x, formation)
     r1 = r2 = formation.radius_m  # |FY00 FY01| and |FY00 FY0X| at desired places
     gamma = central_angle(x, formation)  # Eq. 5
     big_gamma = gamma + a1 - a2  # Eq. 3, signed form
@@ -143,6 +152,30 @@ def _polish(
     return r.reshape(shape), t.reshape(shape)
 
 
+def _general(
+    a1: FloatArray, a2: FloatArray, x: NDArray[np.int_], formation: Formation
+) -> tuple[FloatArray, FloatArray]:
+    """The two-angle fix of any formation: :func:`solve_batch` with FY01 and FY0X."""
+    from companion.localization.locate import solve_batch  # local: locate imports nothing here
+
+    shape = a1.shape
+    des = formation.all_desired_xy()
+    xs = x.reshape(-1).astype(np.int64)
+    em = np.stack([np.broadcast_to(des[1], (len(xs), 2)), des[xs]], axis=1)
+    fix = solve_batch(des[0], em, np.stack([a1.reshape(-1), a2.reshape(-1)], axis=-1))
+    if fix.degenerate.any():
+        i = int(np.argmax(fix.degenerate))
+        raise DegenerateGeometry(
+            "the circles through FY00, FY01 and the receiver and through FY00, FY0X and the "
+            "receiver coincide (receiver collinear or concyclic with them)",
+            alpha1_rad=float(a1.reshape(-1)[i]),
+            alpha2_rad=float(a2.reshape(-1)[i]),
+            emitter=int(xs[i]),
+        )
+    r, t = xy_to_polar(fix.xy)
+    return r.reshape(shape), t.reshape(shape)
+
+
 def _circle_xy(ids: NDArray[np.int_], formation: Formation) -> FloatArray:
     return polar_to_xy(formation.radius_m, (ids.astype(float) - 1.0) * formation.spacing_rad)
 
@@ -158,8 +191,9 @@ def trilaterate(
 
     ``alpha1_rad = bearing_angle(p, FY00, FY01)``, ``alpha2_rad = bearing_angle(p, FY00, FY0X)``
     with ``X = emitter`` (2..n), all emitters at their desired places. See the module docstring
-    for the symbol-to-equation map. Raises :class:`InvalidAngle`, :class:`InvalidDroneId` /
-    :class:`InvalidEmitter` or :class:`DegenerateGeometry`.
+    for the symbol-to-equation map (circles; any other formation uses the general solver).
+    Raises :class:`InvalidAngle`, :class:`InvalidDroneId` / :class:`InvalidEmitter` or
+    :class:`DegenerateGeometry`.
     """
     a1 = check_angle("alpha1_rad", alpha1_rad)
     a2 = check_angle("alpha2_rad", alpha2_rad)

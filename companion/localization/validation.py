@@ -36,7 +36,7 @@ def check_angles(name: str, values: ArrayLike) -> NDArray[np.float64]:
 
 
 def check_unknown_emitter(formation: Formation, emitter: object, receiver: int | None) -> int:
-    """An emitter on the circle other than FY01 (the paper's FY0X, 2 <= X <= n) and the receiver."""
+    """An emitter other than FY00, FY01 (the paper's FY0X, 2 <= X <= n) and the receiver."""
     k = formation.check_id(emitter)
     if formation.is_reference(k):
         raise InvalidEmitter(emitter, formation.n_drones, "FY00 and FY01 are the known emitters")
@@ -46,11 +46,11 @@ def check_unknown_emitter(formation: Formation, emitter: object, receiver: int |
 
 
 def check_receiver(formation: Formation, receiver: object) -> int:
-    """A receiver on the circle that is not FY01 (the paper's FY0Y, 2 <= Y <= n)."""
+    """A receiver that is not FY00 or FY01 (the paper's FY0Y, 2 <= Y <= n)."""
     k = formation.check_id(receiver)
     if formation.is_reference(k):
         raise InvalidEmitter(
-            receiver, formation.n_drones, "receiver must be a circle drone other than FY01"
+            receiver, formation.n_drones, "receiver must be a drone other than FY00 and FY01"
         )
     return k
 

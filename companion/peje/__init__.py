@@ -12,10 +12,11 @@ from companion.peje.adns import (
     sequential_measure,
 )
 from companion.peje.angles import alpha_and_gradient, angle_emitters, desired_alpha, measure_alpha
+from companion.peje.conditioning import check_fix_geometry, fix_amplification
+from companion.peje.errors import DegenerateGeometry
 from companion.peje.evaluation import deviation_eval, eq22_weights, wrap_angle_diff
 from companion.peje.params import InvalidSearchParams, SearchParams
 from companion.peje.predict import (
-    DegenerateGeometry,
     PredictStep,
     gauss_newton_fix,
     predict_step,
@@ -33,9 +34,11 @@ __all__ = [
     "adns_round_steps",
     "alpha_and_gradient",
     "angle_emitters",
+    "check_fix_geometry",
     "desired_alpha",
     "deviation_eval",
     "eq22_weights",
+    "fix_amplification",
     "float32_quantize",
     "gauss_newton_fix",
     "grid_offsets",

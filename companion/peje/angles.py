@@ -2,8 +2,9 @@
 
 In a round with emitters FY00, FY01 and possibly others, a receiver measures, for every emitter j
 other than FY00, ``alpha_j = bearing_angle(p, FY00, FY0j)`` (FY00 is always the lower-numbered
-line). The angle order used everywhere in this package is FY01 first, then the other circle
-emitters in increasing number: :func:`angle_emitters`.
+line). The angle order used everywhere in this package is FY01 first, then the other emitters in
+increasing number: :func:`angle_emitters`. Everything here works on any formation (desired places
+from :meth:`protocol.geometry.Formation.all_desired_xy`).
 """
 
 from __future__ import annotations
@@ -41,15 +42,31 @@ def measure_alpha(receiver_xy: ArrayLike, fy00_xy: ArrayLike, emitters_xy: Array
     return bearing_angle(p, lo, np.asarray(emitters_xy, dtype=float))
 
 
-def desired_alpha(receiver_id: int, emitter_ids: Iterable[int], formation: Formation) -> FloatArray:
+def desired_alpha(
+    receiver_id: int,
+    emitter_ids: Iterable[int],
+    formation: Formation,
+    *,
+    check_geometry: bool = True,
+) -> FloatArray:
     """The angles the receiver would measure if it and every emitter were at their desired places.
 
-    Shape (E,), in :func:`angle_emitters` order.
+    Shape (E,), in :func:`angle_emitters` order. Any formation. With ``check_geometry`` (the
+    default) an emitter set that cannot fix the receiver (see
+    :func:`companion.peje.conditioning.check_fix_geometry`) raises
+    :class:`companion.peje.DegenerateGeometry`: a probe round judged with these angles would
+    drift along the flat valley of Eq. 22; the receiver holds instead, as the planner has it.
     """
+    ids = tuple(emitter_ids)
     k = formation.check_id(receiver_id)
-    emitters = angle_emitters(emitter_ids, formation)
+    emitters = angle_emitters(ids, formation)
     if k in emitters or k == 0:
         raise InvalidDroneId(receiver_id, formation.n_drones, "it emits in this round")
+    if check_geometry:
+        # local import: conditioning imports this module
+        from companion.peje.conditioning import check_fix_geometry
+
+        check_fix_geometry(formation, k, ids)
     des = formation.all_desired_xy()
     return measure_alpha(des[k], des[0], des[list(emitters)])
 

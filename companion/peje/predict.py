@@ -23,6 +23,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from companion.peje.angles import alpha_and_gradient, angle_emitters, measure_alpha
+from companion.peje.conditioning import check_fix_geometry
+from companion.peje.errors import DegenerateGeometry
 from companion.peje.evaluation import eq22_weights, wrap_angle_diff
 from protocol.geometry import Formation, InvalidDroneId
 
@@ -32,10 +34,6 @@ GN_ITERATIONS = 8
 _DAMPING = 1e-12  # relative Levenberg damping: makes the one-angle case (n = 0) a min-norm step
 _TWO_PI = 2 * np.pi
 _INV_TWO_PI = 1.0 / (2.0 * math.pi)
-
-
-class DegenerateGeometry(ValueError):
-    """The least-squares fix failed (non-finite result), e.g. a receiver on an emitter."""
 
 
 def gauss_newton_fix(
@@ -328,7 +326,10 @@ def predict_step(
     """One predict-mode round for a single receiver.
 
     ``measured_alpha_rad`` (E,) in :func:`angle_emitters` order of ``emitter_ids`` (which include
-    0 and 1); ``weights`` default to :func:`eq22_weights`.
+    0 and 1); ``weights`` default to :func:`eq22_weights`. Any formation. Raises
+    :class:`DegenerateGeometry` when the emitters cannot fix the receiver at the desired places
+    (:func:`companion.peje.conditioning.check_fix_geometry`: the planner holds such a receiver
+    too) or the target comes out non-finite.
     """
     emitters = angle_emitters(emitter_ids, formation)
     k = formation.check_id(receiver_id)
@@ -344,6 +345,8 @@ def predict_step(
     if not np.all(np.isfinite(meas)):
         raise ValueError(f"measured_alpha_rad must be finite, got {meas!r}")
     w = eq22_weights(len(emitters) - 1) if weights is None else np.asarray(weights, dtype=float)
+    if w.shape == meas.shape:
+        check_fix_geometry(formation, k, (0, *emitters), w)
     cur = np.asarray(current_local_xy, dtype=float).reshape(-1)
     if w.shape == meas.shape and cur.shape == (2,) and np.all(np.isfinite(w)):
         # Fast path: one receiver in Python floats, bit-identical to the batched form below.
