@@ -1,4 +1,14 @@
-"""Start configurations: Table 9, seeded random deviations, or a JSON file."""
+"""Start configurations (``--start``): Table 9, seeded random deviations, or a JSON file.
+
+* ``random:<fraction>:<seed>``: FY00 and FY01 exactly at their places, every other drone uniform
+  in a disk of ``fraction * |FY01 - FY00|`` around its place (``fraction`` of the radius on a
+  circle, as before), any formation.
+* a JSON file, or the same JSON inline (starting with ``{``), of the formation file's shape: an
+  object ``{"xy": [[x, y], ...]}`` (``"start_xy"`` also accepted), one row per drone FY00.. in
+  metres, formation frame; or ``{"polar_deg": [[rho_m, theta_deg], ...]}``; or a bare list.
+  Errors name the entry (``xy[3]``).
+* ``table9``: the paper's Table 9, for its formation ``circle:10:100`` only.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +19,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from protocol.geometry import PAPER_FORMATION, Formation, polar_to_xy
+from protocol.formation_spec import formation_spec
+from protocol.geometry import PAPER_FORMATION, Formation, check_points, polar_to_xy
 
 FloatArray = NDArray[np.float64]
 
@@ -29,7 +40,11 @@ TABLE9_POLAR_DEG: tuple[tuple[float, float], ...] = (
 
 
 class InvalidStart(ValueError):
-    """A start specification that cannot be used (names the spec and why)."""
+    """A start specification that cannot be used (names the spec, the entry and why)."""
+
+    def __init__(self, message: str, entry: str | None = None) -> None:
+        self.entry = entry
+        super().__init__(message)
 
 
 def table9_xy() -> FloatArray:
@@ -39,48 +54,63 @@ def table9_xy() -> FloatArray:
 
 
 def random_start_xy(fraction: float, seed: int, formation: Formation) -> FloatArray:
-    """FY00 and FY01 exact; every FY02.. uniform in a disk of ``fraction * R`` around its place."""
+    """FY00 and FY01 exact; every FY02.. uniform in a disk of ``fraction * |FY01 - FY00|`` (the
+    radius R of a circle) around its place."""
     if not (math.isfinite(fraction) and 0 <= fraction < 1):
         raise InvalidStart(f"random start fraction must be in [0, 1), got {fraction!r}")
     rng = np.random.default_rng(seed)
     xy = formation.all_desired_xy()
     n = formation.n_drones - 2
-    r = fraction * formation.radius_m * np.sqrt(rng.random(n))
+    r = fraction * formation.baseline_m * np.sqrt(rng.random(n))
     phi = 2 * math.pi * rng.random(n)
     xy[2:] += polar_to_xy(r, phi)
     return xy
 
 
 def load_start_json(path: Path, formation: Formation) -> FloatArray:
-    """JSON: ``{"xy": [[x, y], ...]}`` or ``{"polar_deg": [[rho_m, theta_deg], ...]}`` or a bare
-    list of ``[x, y]``, one row per drone FY00.."""
+    """A start file (see the module docstring), checked against ``formation``."""
     try:
-        data = json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as exc:
+        text = Path(path).read_text()
+    except (OSError, UnicodeDecodeError) as exc:
         raise InvalidStart(f"cannot read start file {str(path)!r}: {exc}") from exc
+    return start_from_json_text(text, formation, str(path))
+
+
+def start_from_json_text(text: str, formation: Formation, source: str = "start JSON") -> FloatArray:
+    """Start positions from JSON text (module docstring); errors name ``source`` and the entry."""
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InvalidStart(
+            f"{source}: malformed JSON at line {exc.lineno} column {exc.colno}: {exc.msg}", "JSON"
+        ) from None
+    n = formation.n_drones
+
+    def bad(entry: str, reason: str) -> InvalidStart:
+        return InvalidStart(f"{source}: {entry}: {reason}", entry)
+
     if isinstance(data, dict) and "polar_deg" in data:
-        p = np.asarray(data["polar_deg"], dtype=float)
-        if p.ndim != 2 or p.shape[1] != 2:
-            raise InvalidStart(f"{path}: polar_deg must be a list of [rho_m, theta_deg]")
+        p = check_points(data["polar_deg"], "polar_deg", n, bad)
         xy = polar_to_xy(p[:, 0], np.radians(p[:, 1]))
+    elif isinstance(data, dict):
+        keys = [k for k in ("xy", "start_xy") if k in data]
+        if len(keys) != 1:
+            raise bad("(top level)", 'needs one of "xy", "start_xy" or "polar_deg"')
+        xy = check_points(data[keys[0]], keys[0], n, bad)
     else:
-        raw = data["xy"] if isinstance(data, dict) and "xy" in data else data
-        try:
-            xy = np.asarray(raw, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise InvalidStart(f"{path}: xy must be a list of [x, y] numbers") from exc
-    if xy.shape != (formation.n_drones, 2):
-        raise InvalidStart(f"{path}: need {formation.n_drones} rows of (x, y), got {xy.shape}")
-    if not np.all(np.isfinite(xy)):
-        raise InvalidStart(f"{path}: positions must be finite")
+        xy = check_points(data, "xy", n, bad)
     return xy
 
 
 def start_positions(spec: str, formation: Formation = PAPER_FORMATION) -> FloatArray:
-    """``table9`` | ``random:<fraction of R>:<seed>`` | path of a JSON file. Shape (N, 2)."""
+    """``table9`` | ``random:<fraction of |FY01 - FY00|>:<seed>`` | a JSON file path | inline
+    JSON. Shape (N, 2), formation frame; :class:`InvalidStart` otherwise."""
     if spec == "table9":
         if formation != PAPER_FORMATION:
-            raise InvalidStart(f"table9 is the paper's 9-drone circle, not {formation!r}")
+            raise InvalidStart(
+                "table9 is the paper's start for its formation circle:10:100 only, not "
+                f"{_short_spec(formation)}; use random:<fraction>:<seed> or a start file"
+            )
         return table9_xy()
     if spec.startswith("random:"):
         parts = spec.split(":")
@@ -91,7 +121,16 @@ def start_positions(spec: str, formation: Formation = PAPER_FORMATION) -> FloatA
         except ValueError:
             raise InvalidStart(f"random start {spec!r}: fraction float, seed int") from None
         return random_start_xy(fraction, seed, formation)
+    if spec.lstrip().startswith(("{", "[")):
+        return start_from_json_text(spec, formation, "inline start JSON")
     p = Path(spec)
     if not p.exists():
-        raise InvalidStart(f"start {spec!r} is not table9, random:<f>:<seed> or an existing file")
+        raise InvalidStart(
+            f"start {spec!r} is not table9, random:<f>:<seed>, inline JSON or an existing file"
+        )
     return load_start_json(p, formation)
+
+
+def _short_spec(formation: Formation) -> str:
+    spec = formation_spec(formation)
+    return spec if len(spec) <= 60 else f"a {formation.n_drones}-drone formation of points"
