@@ -292,7 +292,9 @@ class Formation:
     @property
     def spacing_rad(self) -> float:
         """Central angle between neighbouring circle drones (the paper's 2*pi/9)."""
-        return TWO_PI / self.n_circle
+        if self._n_circle is None:
+            raise NotACircle("spacing_rad", self)
+        return TWO_PI / self._n_circle
 
     # -- every formation --------------------------------------------------------------------------
 

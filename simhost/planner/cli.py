@@ -7,11 +7,18 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from companion.peje.params import InvalidSearchParams, SearchParams
-from protocol.geometry import Formation
+from protocol.formation_spec import DEFAULT_FORMATION_SPEC, parse_formation
+from protocol.geometry import PAPER_FORMATION, Formation
+from simhost.planner.encoding import gene_table
 from simhost.planner.ga import GAConfig
-from simhost.planner.plan import ALGORITHMS, DEFAULT_GA_STEP_M, plan
+from simhost.planner.plan import ALGORITHMS, DEFAULT_GA_STEP_M, PlanResult, plan
 from simhost.planner.starts import InvalidStart, start_positions
+
+#: The start of ``plan`` on a formation other than the paper's when ``--start`` is not given.
+DEFAULT_RANDOM_START = "random:0.1:0"
 
 _D = SearchParams()
 _G = GAConfig()
@@ -33,8 +40,31 @@ def add_search_arguments(parser: argparse.ArgumentParser) -> None:
     a("--grid-h", type=int, default=_D.h, help="h, grid divisions north (even)")
     a("--step0", type=float, default=_D.step0_m, help="ΔS0, initial grid spacing (m)")
     a("--ga-step", type=float, default=DEFAULT_GA_STEP_M, help="fixed step of the GA baseline (m)")
-    a("--radius", type=float, default=100.0, help="formation radius R (m)")
-    a("--n-circle", type=int, default=9, help="drones on the circle")
+    a(
+        "--formation",
+        default=None,
+        help=f"circle:N:R (N drones in all, radius R m) | <file.json> | inline JSON "
+        f'{{"desired_xy": [[x, y], ...]}} (default {DEFAULT_FORMATION_SPEC})',
+    )
+    a("--radius", type=float, default=None, help="formation radius R (m): circle:<n+1>:R")
+    a("--n-circle", type=int, default=None, help="drones on the circle: circle:<n+1>:R")
+
+
+def formation_from_args(args: argparse.Namespace) -> Formation:
+    """``--formation SPEC``, or the circle of ``--radius`` / ``--n-circle`` (defaults 100 m and 9:
+    ``circle:10:100``); giving both forms is an error."""
+    radius = getattr(args, "radius", None)
+    n_circle = getattr(args, "n_circle", None)
+    spec = getattr(args, "formation", None)
+    if spec is not None:
+        if radius is not None or n_circle is not None:
+            raise ValueError("give --formation or --radius/--n-circle (a circle), not both")
+        return parse_formation(spec)
+    if radius is None and n_circle is None:
+        return parse_formation(DEFAULT_FORMATION_SPEC)
+    r = 100.0 if radius is None else radius
+    n = 9 if n_circle is None else n_circle
+    return parse_formation(f"circle:{n + 1}:{r!r}")
 
 
 def search_from_args(args: argparse.Namespace) -> tuple[SearchParams, GAConfig, Formation]:
@@ -54,12 +84,17 @@ def search_from_args(args: argparse.Namespace) -> tuple[SearchParams, GAConfig, 
         crossover_p=args.crossover,
         elites=args.elites,
     )
-    return params, ga, Formation(radius_m=args.radius, n_circle=args.n_circle)
+    return params, ga, formation_from_args(args)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     a = parser.add_argument
-    a("--start", default="table9", help="table9 | random:<fraction of R>:<seed> | <file.json>")
+    a(
+        "--start",
+        default=None,
+        help="table9 (circle:10:100 only; its default) | random:<fraction of |FY01-FY00|>:<seed> "
+        "(default random:0.1:0 for other formations) | <file.json> | inline JSON",
+    )
     a("--algorithm", choices=ALGORITHMS, default="ga-iadns")
     a("--explore", choices=("probe", "predict"), default="probe")
     a("--seed", type=int, default=0)
@@ -78,6 +113,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     try:
         params, ga, formation = search_from_args(args)
+        if args.start is None:
+            args.start = "table9" if formation == PAPER_FORMATION else DEFAULT_RANDOM_START
         start = start_positions(args.start, formation)
     except (InvalidSearchParams, InvalidStart, ValueError) as exc:
         print(f"emcon-simhost plan: {exc}", file=sys.stderr)
@@ -117,15 +154,33 @@ def run(args: argparse.Namespace) -> int:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(d, indent=1))
     within = result.first_round_within(1e-3)
+    polar = ""
+    if result.max_radial_error_m is not None and result.max_angular_error_deg is not None:
+        polar = (
+            f"radial {result.max_radial_error_m:.3e} m, "
+            f"angular {result.max_angular_error_deg:.3e} deg, "
+        )
+    held = _held_note(result)
     print(
         f"{args.algorithm} {args.explore} start={args.start} seed={args.seed}: "
-        f"max error {result.max_error_m:.3e} m, radial {result.max_radial_error_m:.3e} m, "
-        f"angular {result.max_angular_error_deg:.3e} deg, 1 mm after round {within}, "
-        f"{result.elapsed_s:.3f} s"
+        f"max error {result.max_error_m:.3e} m, {polar}1 mm after round {within}, "
+        f"{result.elapsed_s:.3f} s{held}"
     )
+    table = gene_table(result.formation)
     for r, e in enumerate(result.schedule):
+        held = np.nonzero(table.held_rows([table.code_of(e)])[0])[0]
+        note = (
+            f"  held (degenerate fix): {','.join(f'FY{k:02d}' for k in held)}" if held.size else ""
+        )
         print(
             f"  round {r + 1:2d}: emitters {','.join(f'FY{k:02d}' for k in e):24s} "
-            f"max error {result.max_error_per_round_m[r + 1]:.3e} m"
+            f"max error {result.max_error_per_round_m[r + 1]:.3e} m{note}"
         )
     return 0
+
+
+def _held_note(result: PlanResult) -> str:
+    table = gene_table(result.formation)
+    held = table.held_rows(table.codes(result.schedule))
+    n = int(held.sum())
+    return f", {n} receiver-rounds held for a degenerate fix" if n else ""

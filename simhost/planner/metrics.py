@@ -1,11 +1,16 @@
-"""Errors of positions against the desired formation, and the fitness of Eq. 28-29."""
+"""Errors of positions against the desired formation, and the fitness of Eq. 28-29.
+
+Cartesian errors and Δd work on every formation; the polar (radial / angular) errors are about
+FY00 as the centre of a circle and are defined for circle formations only
+(:class:`protocol.geometry.NotACircle` otherwise).
+"""
 
 from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from protocol.geometry import Formation, wrap_pi, xy_to_polar
+from protocol.geometry import Formation, NotACircle, wrap_pi, xy_to_polar
 
 FloatArray = NDArray[np.float64]
 
@@ -20,14 +25,19 @@ def position_errors_m(xy: ArrayLike, formation: Formation) -> FloatArray:
 
 
 def radial_errors_m(xy: ArrayLike, formation: Formation) -> FloatArray:
-    """|rho_k - rho_k*| per drone (FY00: rho_0)."""
+    """|rho_k - rho_k*| per drone (FY00: rho_0); circles only."""
+    if not formation.is_circle:
+        raise NotACircle("radial errors", formation)
     rho, _ = xy_to_polar(xy)
     rho_des = np.array([formation.desired_polar(k)[0] for k in formation.ids])
     return np.abs(rho - rho_des)
 
 
 def angular_errors_rad(xy: ArrayLike, formation: Formation) -> FloatArray:
-    """|wrap(theta_k - theta_k*)| per drone; 0 for FY00 (its polar angle is undefined)."""
+    """|wrap(theta_k - theta_k*)| per drone; 0 for FY00 (its polar angle is undefined); circles
+    only."""
+    if not formation.is_circle:
+        raise NotACircle("angular errors", formation)
     _, theta = xy_to_polar(xy)
     th_des = np.array([formation.desired_polar(k)[1] for k in formation.ids])
     e = np.abs(wrap_pi(theta - th_des))

@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from companion.peje.params import SearchParams
+from protocol.formation_spec import formation_record
 from protocol.geometry import PAPER_FORMATION, Formation
 from simhost.planner.encoding import gene_table
 from simhost.planner.ga import Evaluator, GAConfig, ProgressFn, round_robin_codes, run_ga
@@ -58,11 +59,17 @@ class PlanResult:
         return float(self.max_error_per_round_m[-1])
 
     @property
-    def max_radial_error_m(self) -> float:
+    def max_radial_error_m(self) -> float | None:
+        """Largest |rho - rho*| (circles; None for other formations)."""
+        if not self.formation.is_circle:
+            return None
         return float(np.max(radial_errors_m(self.final_xy, self.formation)))
 
     @property
-    def max_angular_error_deg(self) -> float:
+    def max_angular_error_deg(self) -> float | None:
+        """Largest polar-angle error (circles; None for other formations)."""
+        if not self.formation.is_circle:
+            return None
         return float(np.degrees(np.max(angular_errors_rad(self.final_xy, self.formation))))
 
     def first_round_within(self, tol_m: float) -> int | None:
@@ -79,7 +86,7 @@ class PlanResult:
             "seed": self.seed,
             "elapsed_s": self.elapsed_s,
             "config": self.config,
-            "formation": {"radius_m": self.formation.radius_m, "n_circle": self.formation.n_circle},
+            "formation": formation_record(self.formation),
             "schedule": [list(e) for e in self.schedule],
             "start_xy": self.positions_xy[0].tolist(),
             "final_xy": self.final_xy.tolist(),
