@@ -1,4 +1,4 @@
-"""protocol.formation_spec: circle:N:R, formation JSON, their errors and the canonical round trip."""
+"""protocol.formation_spec: circle:N:R, formation JSON, their errors and the canonical text."""
 
 from __future__ import annotations
 

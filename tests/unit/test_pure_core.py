@@ -28,6 +28,8 @@ PURE_PACKAGES = (
 )
 PURE_MODULES = (
     "protocol.geometry",
+    "protocol.conditioning",
+    "protocol.formation_spec",
     "protocol.ids",
     "protocol.errors",
     "companion.perceive",
