@@ -21,11 +21,14 @@ the receiver moves along the angle's gradient onto its arc (minimum-norm step) a
 
 Measured (every receiver and every gene of at most two emitters besides FY01, desired places;
 ``tests/unit/test_conditioning.py``): the paper's circle at most 4.07; ``circle:25:150`` 10.8;
-``circle:61:400`` 27.0 (a receiver opposite FY01 with FY02 emitting: the two circles nearly
-coincide); the 3x4 grid of ``docs/formations/`` exactly degenerate for FY02 with FY03 (both on
-the line FY00-FY01) and for FY05 with FY04 (FY00, FY01, FY05, FY04 are a rectangle's corners,
-hence concyclic), 12.6 at most otherwise. Above :data:`MAX_FIX_AMPLIFICATION` a receiver holds
-(the planner leaves it out of the round, the companion raises ``DegenerateGeometry``).
+``circle:61:400`` 27.0 and ``circle:200:400`` 89.6, both for the genes whose only emitter besides
+the references is a neighbour of FY01 (two emitters 1/60 or 1/199 of a turn apart: every receiver
+sees them nearly in line); the shipped grid, lattice and V at most 25.7 except their exactly
+degenerate pairs (A = inf: on the grid FY02 with FY03, all on the line FY00-FY01; FY05 with FY04,
+FY00, FY01, FY05, FY04 being a rectangle's corners, hence concyclic). Above
+:data:`MAX_FIX_AMPLIFICATION` a receiver holds (the planner leaves it out of the round, the
+companion raises ``DegenerateGeometry``): on ``circle:200:400`` 400 (receiver, gene) pairs, all
+197 receivers of the genes {FY02} and {FY199} and 1-4 receivers of three pair genes (A 51-57).
 """
 
 from __future__ import annotations
