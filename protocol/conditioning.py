@@ -10,9 +10,9 @@ emitter ``E_j`` off its place by ``e_j`` (across the line of sight) turns ``alph
 
 with ``J`` (E x 2) the gradient of the angles at p (``d alpha_j / dp``). The **amplification**
 ``A = ||K D||_2`` (largest singular value) is the metres the fix moves per metre of emitter error,
-in the worst direction: scale-free, 1 for a well-spread set, infinite when the angles cannot fix
-p (the receiver on a circle through FY00 and every emitter, or on a line through them: the
-circles of Fig. 2 coincide). Evaluated at the **desired places** it is a property of
+in the worst direction: scale-free, of order 1 for a well-spread set, infinite when the angles
+cannot fix p (the receiver on a circle through FY00 and every emitter, or on a line through
+them: the circles of Fig. 2 coincide). Evaluated at the **desired places** it is a property of
 ``(formation, receiver, emitters)`` alone, which the planner and the companion both compute.
 
 One angle (only FY00 and FY01 emit, the paper's "nobody else" gene): the fix is rank 1 by design:
@@ -33,7 +33,6 @@ companion raises ``DegenerateGeometry``): on ``circle:200:400`` 400 (receiver, g
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -42,7 +41,8 @@ from numpy.typing import ArrayLike, NDArray
 FloatArray = NDArray[np.float64]
 
 #: A receiver whose fix amplifies emitter errors more than this (m per m) holds in that round.
-#: Above every circle gene of the paper's formation (4.07), so its plans are unchanged.
+#: Above every gene of the paper's formation (4.07, so its plans are unchanged) and of the shipped
+#: grid, lattice and V (25.7) but for their exactly degenerate (infinite) pairs.
 MAX_FIX_AMPLIFICATION = 50.0
 
 #: ``det(J^T W J)`` below this fraction of its trace squared counts as singular (A = inf).
@@ -148,8 +148,3 @@ def fix_amplification_at(
     ``emitters_xy`` (..., E, 2) in angle order with Eq. 22 ``weights`` (..., E)."""
     grad, dist2 = angle_gradients(receiver_xy, fy00_xy, emitters_xy)
     return amplification_from_terms(fix_terms(grad, dist2), weights)
-
-
-def is_usable(amplification_value: float) -> bool:
-    """Whether a fix of this amplification is flown (else the receiver holds)."""
-    return math.isfinite(amplification_value) and amplification_value <= MAX_FIX_AMPLIFICATION
