@@ -122,6 +122,8 @@ def formation_from_json_text(text: str, source: str = "formation JSON") -> Forma
         ) from None
     except ValueError as exc:  # NaN / Infinity
         raise InvalidFormation("JSON", str(exc), source) from None
+    except RecursionError:
+        raise InvalidFormation("JSON", "nested too deeply", source) from None
     return formation_from_dict(data, source)
 
 

@@ -112,11 +112,17 @@ def check_points(
         if len(row) != 2:
             raise error(entry, f"must be a point [x, y] (two numbers), got {_short(row)}")
         for j, v in enumerate(row):
-            if isinstance(v, bool | np.bool_) or not isinstance(v, int | float | np.number):
+            if isinstance(v, bool | np.bool_) or not isinstance(
+                v, int | float | np.integer | np.floating
+            ):
                 raise error(entry, f"{'xy'[j]} must be a number in metres, got {_short(v)}")
-            if not math.isfinite(float(v)):
-                raise error(entry, f"{'xy'[j]} must be finite, got {v!r}")
-            out[i, j] = float(v)
+            try:
+                x = float(v)
+            except OverflowError:  # an integer beyond float range
+                x = math.inf
+            if not math.isfinite(x):
+                raise error(entry, f"{'xy'[j]} must be finite, got {_short(v)}")
+            out[i, j] = x
     return out + 0.0  # -0.0 -> 0.0, so equal places print and hash alike
 
 

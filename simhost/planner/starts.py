@@ -84,6 +84,8 @@ def start_from_json_text(text: str, formation: Formation, source: str = "start J
         raise InvalidStart(
             f"{source}: malformed JSON at line {exc.lineno} column {exc.colno}: {exc.msg}", "JSON"
         ) from None
+    except RecursionError:
+        raise InvalidStart(f"{source}: JSON nested too deeply", "JSON") from None
     n = formation.n_drones
 
     def bad(entry: str, reason: str) -> InvalidStart:

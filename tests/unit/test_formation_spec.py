@@ -82,6 +82,7 @@ def test_bad_circle_specs_name_the_part(spec: str, entry: str) -> None:
     ("text", "entry", "why"),
     [
         ('{"desired_xy": [[0, 0], [20, 0],', "JSON", "line 1 column"),
+        ('{"desired_xy": ' + "[" * 100_000 + "]" * 100_000 + "}", "JSON", "nested too deeply"),
         ("[[0, 0], [20, 0], [40, 0], [10, 17]]", "(top level)", "object"),
         ('"circle"', "(top level)", "object"),
         (_json(GOOD, desired=[]), "desired", "unknown key"),
@@ -104,6 +105,11 @@ def test_bad_circle_specs_name_the_part(spec: str, entry: str) -> None:
         ('{"desired_xy": [[0, 0], [20, 0], [40, 0], [10, NaN]]}', "JSON", "NaN"),
         ('{"desired_xy": [[0, 0], [20, 0], [40, 0], [10, Infinity]]}', "JSON", "Infinity"),
         ('{"desired_xy": [[0, 0], [20, 0], [40, 0], [10, 1e999]]}', "desired_xy[3]", "finite"),
+        (
+            '{"desired_xy": [[0, 0], [20, 0], [40, 0], [10, 1' + 400 * "0" + "]]}",
+            "desired_xy[3]",
+            "finite",
+        ),
         (_json([[1, 0], *GOOD[1:]]), "desired_xy[0]", "FY00"),
         (_json([[0, 0.5], *GOOD[1:]]), "desired_xy[0]", "FY00"),
         (_json([GOOD[0], [20, 1e-9], *GOOD[2:]]), "desired_xy[1]", "FY01"),
