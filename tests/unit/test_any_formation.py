@@ -23,12 +23,15 @@ from companion.localization import (
     trilaterate_many,
 )
 from companion.peje import (
+    alpha_and_gradient,
     angle_emitters,
     eq22_weights,
     fix_amplification,
+    gauss_newton_fix,
     measure_alpha,
     predict_step,
     predict_targets_batch,
+    wrap_angle_diff,
 )
 from protocol.conditioning import MAX_FIX_AMPLIFICATION
 from protocol.formation_spec import parse_formation
@@ -205,3 +208,46 @@ def test_papers_circle_keeps_its_closed_form() -> None:
     a2 = float(bearing_angle(p, des[0], des[7]))
     rho, theta = trilaterate(a1, a2, 7, PAPER_FORMATION, polish=False)
     assert np.hypot(*(polar_to_xy(rho, theta) - p)) < 1e-9
+
+
+def _gauss_newton_reference(
+    tgt: np.ndarray, f0: np.ndarray, em: np.ndarray, w: np.ndarray, start: np.ndarray
+) -> np.ndarray:
+    """The (B, E, 2) form the per-slot batched Gauss-Newton replaced (8 iterations)."""
+    p = start.copy()
+    for _ in range(8):
+        alpha, g = alpha_and_gradient(p, f0, em)
+        r = wrap_angle_diff(tgt - alpha)
+        wg = w[..., None] * g
+        a11 = np.sum(wg[..., 0] * g[..., 0], axis=-1)
+        a12 = np.sum(wg[..., 0] * g[..., 1], axis=-1)
+        a22 = np.sum(wg[..., 1] * g[..., 1], axis=-1)
+        b1 = np.sum(wg[..., 0] * r, axis=-1)
+        b2 = np.sum(wg[..., 1] * r, axis=-1)
+        lam = 1e-12 * (a11 + a22)
+        a11 = a11 + lam
+        a22 = a22 + lam
+        det = a11 * a22 - a12 * a12
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = np.stack([(a22 * b1 - a12 * b2) / det, (a11 * b2 - a12 * b1) / det], axis=-1)
+        p = p + np.where(np.isfinite(step), step, 0.0)
+    return p
+
+
+def test_batched_gauss_newton_is_bit_identical_to_the_array_form(
+    rng: np.random.Generator,
+) -> None:
+    for trial in range(200):
+        b, e = int(rng.integers(1, 2000)), int(rng.integers(1, 5))
+        f0 = np.zeros((1, 2)) if trial % 2 else rng.normal(size=(b, 2))
+        em = rng.normal(scale=100, size=(b, e, 2))
+        start = rng.normal(scale=100, size=(b, 2))
+        p = start + rng.normal(scale=10.0 ** float(rng.integers(-6, 2)), size=(b, 2))
+        tgt = measure_alpha(p, np.broadcast_to(f0, (b, 2)), em)
+        w = np.broadcast_to(eq22_weights(e - 1), (b, e)).copy()
+        if trial % 3 == 0:
+            em[0, 0] = start[0]  # a receiver on an emitter: non-finite terms are skipped alike
+        with np.errstate(divide="ignore", invalid="ignore"):
+            want = _gauss_newton_reference(tgt, f0, em, w, start)
+        got = gauss_newton_fix(tgt, f0, em, w, start)
+        assert np.array_equal(got, want, equal_nan=True)
