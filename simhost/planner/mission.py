@@ -39,7 +39,7 @@ def simulate_round_batch(
     """
     mode = get_explore_mode(explore)
     out = local_xy.copy()
-    ci, ki = np.nonzero(table.receiver_mask[codes])
+    ci, ki = np.nonzero(table.receivers(codes))
     if ci.size == 0:
         return out
     slots = table.slot_emitter[codes[ci]]  # (B, 3)
