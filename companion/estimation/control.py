@@ -32,7 +32,7 @@ class ControlConfig:
     """``deadband_sigma``: hold when the step is within this many standard deviations of the
     estimate (Mahalanobis radius; 0 disables); ``max_step_m``: longest step per round."""
 
-    deadband_sigma: float = 1.0
+    deadband_sigma: float = 0.5
     max_step_m: float = 30.0
 
     def __post_init__(self) -> None:

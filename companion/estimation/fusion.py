@@ -41,6 +41,7 @@ from companion.estimation.fix import (
     as_beliefs,
     check_beliefs,
     effective_sigma,
+    initial_origin,
     usable_snapshots,
 )
 from companion.estimation.model import EmitterBelief, JointPrior, Snapshot
@@ -54,7 +55,7 @@ FloatArray = NDArray[np.float64]
 #: observed (rank of the innovation test).
 _RANK_RATIO = 1e-8
 
-STATUSES = ("fused", "rejected", "reset", "no_data")
+STATUSES = ("fused", "partial", "rejected", "reset", "no_data")
 
 
 @lru_cache(maxsize=256)
@@ -116,13 +117,16 @@ class EstimatorConfig:
 class OriginEstimate:
     """The fused state: ``origin_xy`` (2,), the estimated formation-frame position of the
     vehicle's local origin, with covariance ``cov_m2`` (2, 2); ``rounds_fused``,
-    ``rejected_in_row`` and ``last_round`` its history."""
+    ``rejected_in_row`` and ``last_round`` its history; ``pending`` the round-alone fixes
+    ``(origin_xy, information)`` of the rounds rejected since the last accepted one (the
+    evidence a reset needs)."""
 
     origin_xy: FloatArray
     cov_m2: FloatArray
     rounds_fused: int = 0
     rejected_in_row: int = 0
     last_round: int | None = None
+    pending: tuple[tuple[FloatArray, FloatArray], ...] = ()
 
     def __post_init__(self) -> None:
         o = np.array(self.origin_xy, dtype=float).reshape(-1)
@@ -185,9 +189,9 @@ def initial_estimate_at_desired(
 class FusionResult:
     """One round's outcome: the new ``estimate`` and what happened.
 
-    ``status``: "fused", "rejected" (the round disagreed; estimate = prior after the predict
-    step), "reset" (the prior was widened and the round fused), "no_data" (no snapshot with two
-    bearings). ``chi2_round``/``dof_round`` the round's internal consistency,
+    ``status``: "fused", "partial" (the round disagreed; only its FY00/FY01 bearings were
+    fused), "rejected" (estimate = prior after the predict step), "reset" (the prior was
+    widened and the round fused), "no_data" (no snapshot with two bearings). ``chi2_round``/``dof_round`` the round's internal consistency,
     ``chi2_innovation``/``dof_innovation`` its agreement with the prior; ``dropped_emitters``
     emitters whose bearings were rejected as a wrong track; ``reason`` a human-readable why.
     """
@@ -203,7 +207,8 @@ class FusionResult:
 
     @property
     def accepted(self) -> bool:
-        return self.status in ("fused", "reset")
+        """Did the estimate take (some of) the round in?"""
+        return self.status in ("fused", "partial", "reset")
 
 
 @dataclass(frozen=True, eq=False)
@@ -222,6 +227,8 @@ class _Attempt:
     dof_round: int
     chi2_innovation: float
     dof_innovation: int
+    round_origin: FloatArray  # the round alone: ML origin and its information
+    round_info: FloatArray
 
 
 def _sqrt_info(cov: FloatArray) -> FloatArray:
@@ -317,7 +324,16 @@ def _attempt(
     x0 = np.zeros(n_x)
     x0[:2] = full.x[:2]
     lik = solve(shots, xy, sigma, x0, np.zeros(n_x), s_lik, offset_ids=pr.ids)
-    lam = np.linalg.eigvalsh(origin_information(lik.jtj))
+    try:  # the round alone may sit far from a wrong prior: also start from its closed form
+        x0[:2] = initial_origin(shots, beliefs)
+    except DegenerateFix:
+        pass
+    else:
+        alt = solve(shots, xy, sigma, x0, np.zeros(n_x), s_lik, offset_ids=pr.ids)
+        if alt.cost < lik.cost:
+            lik = alt
+    info = origin_information(lik.jtj)
+    lam = np.linalg.eigvalsh(info)
     rank = int(np.sum(lam > _RANK_RATIO * float(lam[-1]))) if lam[-1] > 0 else 0
     return _Attempt(
         shots=shots,
@@ -326,11 +342,25 @@ def _attempt(
         dof_round=lik.n_bearings - lik.n_snapshots - rank,
         chi2_innovation=max(full.cost - lik.cost, 0.0),
         dof_innovation=rank,
+        round_origin=lik.x[:2].copy(),
+        round_info=info,
     )
 
 
 def _round_ok(a: _Attempt, cfg: EstimatorConfig) -> bool:
-    return a.dof_round <= 0 or a.chi2_round <= chi2_gate(a.dof_round, cfg.gate_probability)
+    """The bearings agree with each other. With no redundancy (dof 0) an exact fit must exist:
+    a wrong track can make the arcs meet nowhere near (or at infinity), and no fit is found."""
+    return a.chi2_round <= chi2_gate(max(a.dof_round, 1), cfg.gate_probability)
+
+
+def _prior_ok(a: _Attempt, cfg: EstimatorConfig) -> bool:
+    """The round agrees with the prior: the innovation and, as a guard against a round-alone
+    solve that missed its minimum, the MAP's whole cost (``bearings - snapshots`` dof)."""
+    p = cfg.gate_probability
+    total_dof = a.dof_round + a.dof_innovation
+    return a.chi2_innovation <= chi2_gate(a.dof_innovation, p) and a.full.cost <= chi2_gate(
+        max(total_dof, 1), p
+    )
 
 
 def _predict(est: OriginEstimate, cfg: EstimatorConfig) -> OriginEstimate:
@@ -372,18 +402,19 @@ def fuse_round(
     if not shots:
         return FusionResult(prior, "no_data", "no snapshot with two bearings")
     check_beliefs(shots, bel)
+    uncertain = sorted({j for s in shots for j in s.emitters if not bel[j].exact})
+    why = ""
+    att: _Attempt | None = None
+    dropped: tuple[int, ...] = ()
     try:
         att = _attempt(prior, shots, bel, joint, config)
     except DegenerateFix as exc:
-        return _rejected(prior, f"degenerate: {exc}")
-    dropped: tuple[int, ...] = ()
-    if not _round_ok(att, config):
+        why = f"degenerate: {exc}"
+    if att is not None and not _round_ok(att, config):
         why = f"bearings inconsistent: chi2 {att.chi2_round:.3g} over {att.dof_round} dof"
-        if not config.robust:
-            return _rejected(prior, why, att)
         best: _Attempt | None = None
         best_j = -1
-        for j in sorted({j for s in shots for j in s.emitters if not bel[j].exact}):
+        for j in uncertain if config.robust else []:
             reduced = usable_snapshots([s.without(j) for s in shots])
             if not reduced:
                 continue
@@ -393,37 +424,104 @@ def fuse_round(
                 continue
             if _round_ok(cand, config) and (best is None or cand.full.cost < best.full.cost):
                 best, best_j = cand, j
-        if best is None:
-            return _rejected(prior, why, att)
-        att, dropped = best, (best_j,)
-    gate = chi2_gate(att.dof_innovation, config.gate_probability)
-    if att.chi2_innovation <= gate:
-        return _result(_accepted(prior, att, round_index), "fused", "", att, dropped)
-    if prior.rejected_in_row + 1 < config.reset_after:
-        return _rejected(
-            prior,
-            f"innovation chi2 {att.chi2_innovation:.3g} over {att.dof_innovation} dof "
-            f"(gate {gate:.3g})",
-            att,
-            dropped,
+        att, dropped = (best, (best_j,)) if best is not None else (None, ())
+    if att is not None:
+        if _prior_ok(att, config):
+            return _result(_accepted(prior, att, round_index), "fused", "", att, dropped)
+        why = (
+            f"disagrees with the prior: innovation chi2 {att.chi2_innovation:.3g} over "
+            f"{att.dof_innovation} dof, MAP cost {att.full.cost:.3g}"
         )
+        pending = (*prior.pending, (att.round_origin, att.round_info))[-config.reset_after :]
+        if len(pending) >= config.reset_after and _consistent(pending, config):
+            return _reset(prior, att, bel, joint, config, round_index, dropped)
+        prior = replace(prior, pending=pending)
+    # the round, as a whole, cannot be trusted; FY00 and FY01 are never mislabelled
+    return _fallback(prior, shots, bel, joint, config, round_index, uncertain, why, att)
+
+
+def _consistent(
+    pending: tuple[tuple[FloatArray, FloatArray], ...], cfg: EstimatorConfig
+) -> bool:
+    """Do the rejected rounds agree with each other (then the prior is what is wrong)?"""
+    info_sum = sum(i for _, i in pending)
+    vec = sum(i @ x for x, i in pending)
+    mean = np.linalg.pinv(info_sum, hermitian=True) @ vec
+    chi2 = float(sum((x - mean) @ i @ (x - mean) for x, i in pending))
+
+    def rank(a: FloatArray) -> int:
+        lam = np.linalg.eigvalsh(a)
+        return int(np.sum(lam > _RANK_RATIO * float(lam[-1]))) if lam[-1] > 0 else 0
+
+    dof = sum(rank(i) for _, i in pending) - rank(info_sum)
+    return chi2 <= chi2_gate(dof, cfg.gate_probability) if dof > 0 else True
+
+
+def _reset(
+    prior: OriginEstimate,
+    att: _Attempt,
+    bel: Mapping[int, EmitterBelief],
+    joint: JointPrior | None,
+    cfg: EstimatorConfig,
+    round_index: int | None,
+    dropped: tuple[int, ...],
+) -> FusionResult:
     widened = replace(
-        initial_estimate(prior.origin_xy, config.reset_std_m),
+        initial_estimate(prior.origin_xy, cfg.reset_std_m),
         rounds_fused=prior.rounds_fused,
         last_round=prior.last_round,
     )
     try:
-        again = _attempt(widened, att.shots, bel, joint, config)
+        again = _attempt(widened, att.shots, bel, joint, cfg)
     except DegenerateFix as exc:
         return _rejected(prior, f"degenerate after reset: {exc}", att)
     return _result(
         _accepted(widened, again, round_index),
         "reset",
-        f"{config.reset_after} rounds in a row disagreed with the prior: widened to "
-        f"{config.reset_std_m:g} m",
+        f"{cfg.reset_after} rounds in a row agreed with each other and not with the prior: "
+        f"widened to {cfg.reset_std_m:g} m",
         again,
         dropped,
     )
+
+
+def _fallback(
+    prior: OriginEstimate,
+    shots: tuple[Snapshot, ...],
+    bel: Mapping[int, EmitterBelief],
+    joint: JointPrior | None,
+    cfg: EstimatorConfig,
+    round_index: int | None,
+    uncertain: list[int],
+    why: str,
+    att: _Attempt | None,
+) -> FusionResult:
+    """Fuse only the exact emitters' bearings (FY00, FY01) if they agree with the prior;
+    the rejection still counts towards a reset."""
+    exact_only = usable_snapshots(
+        [Snapshot(s.local_xy, *_keep(s, uncertain)) for s in shots] if uncertain else []
+    )
+    if exact_only:
+        try:
+            ref = _attempt(prior, exact_only, bel, joint, cfg)
+        except DegenerateFix:
+            ref = None
+        if ref is not None and _round_ok(ref, cfg) and _prior_ok(ref, cfg):
+            est = replace(
+                _accepted(prior, ref, round_index),
+                rounds_fused=prior.rounds_fused,
+                rejected_in_row=prior.rejected_in_row + 1,
+                pending=prior.pending,
+            )
+            return _result(
+                est, "partial", f"{why}; fused FY00/FY01 only", ref, tuple(uncertain)
+            )
+    return _rejected(prior, why, att)
+
+
+def _keep(s: Snapshot, drop: list[int]) -> tuple[tuple[int, ...], tuple[float, ...]]:
+    keep = [i for i, j in enumerate(s.emitters) if j not in drop]
+    return tuple(s.emitters[i] for i in keep), tuple(s.bearings_rad[i] for i in keep)
 
 
 def _result(

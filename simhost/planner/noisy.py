@@ -108,6 +108,7 @@ class NoisyMissionConfig:
             hover_std_m=self.hover_std_m,
             odometry_drift_m=est.odometry_drift_m,
             min_noise_std_rad=est.min_noise_std_rad,
+            linearisation_factor=est.linearisation_factor,
         )
 
 
@@ -270,16 +271,17 @@ def simulate_noisy_mission(
         pos = start + local
         positions[r] = pos
         tracks = model.tracks(r, emitters)
-        beliefs = _beliefs(cfg.beliefs, cfg, emitters, pos, local, net_state, estimates)
         row = [""] * n
         receivers = [k for k in f.non_reference_ids if k not in emitters]
         new_estimates = list(estimates)
         for k in receivers:
             shots = _snapshots(model, cfg, seed, r, k, pos, local, emitters, tracks)
+            # what the receiver believes about every drone its bearings are labelled with (a
+            # wrong track names a drone that may not emit at all)
+            labels = tuple(sorted({j for s in shots for j in s.emitters}))
+            beliefs = _beliefs(cfg.beliefs, cfg, labels, pos, local, net_state, estimates)
             joint = (
-                net_state.joint_prior(k, emitters)
-                if cfg.beliefs in ("network", "broadcast")
-                else None
+                net_state.joint_prior(k, labels) if cfg.beliefs in ("network", "broadcast") else None
             )
             res = fuse_round(estimates[k], shots, beliefs, est_cfg, joint=joint, round_index=r)
             row[k] = res.status
