@@ -48,6 +48,7 @@ from companion.estimation.model import EmitterBelief, JointPrior, Snapshot
 from companion.estimation.information import linearisation_variance_m2
 from companion.estimation.solver import Solution, origin_information, solve
 from protocol.geometry import Formation
+from protocol.ids import REFERENCE_IDS
 
 FloatArray = NDArray[np.float64]
 
@@ -79,7 +80,8 @@ class EstimatorConfig:
     :class:`JointPrior` is given (the network model carries it otherwise); ``odometry_drift_m``
     the random walk of the local origin per round (per axis); ``gate_probability`` the
     chi-square gates; ``reset_after`` consecutive rejections before the prior is widened to
-    ``reset_std_m``; ``robust`` enables dropping a wrong-track emitter; ``linearisation_factor``
+    ``reset_std_m``; ``robust`` enables dropping a wrong-track emitter (any but
+    ``trusted_emitters``, whose labels the sensor always gives: FY00, FY01); ``linearisation_factor``
     scales the offset variance that covers linearisation errors
     (:func:`companion.estimation.information.linearisation_variance_m2`; 0 disables).
     """
@@ -93,6 +95,7 @@ class EstimatorConfig:
     reset_std_m: float = 10.0
     robust: bool = True
     linearisation_factor: float = 1.0
+    trusted_emitters: tuple[int, ...] = REFERENCE_IDS
 
     def __post_init__(self) -> None:
         for name in ("noise_std_rad", "hover_std_m", "odometry_drift_m", "linearisation_factor"):
@@ -402,7 +405,10 @@ def fuse_round(
     if not shots:
         return FusionResult(prior, "no_data", "no snapshot with two bearings")
     check_beliefs(shots, bel)
-    uncertain = sorted({j for s in shots for j in s.emitters if not bel[j].exact})
+    # a wrong track can only carry a label the sensor does not give itself
+    uncertain = sorted(
+        {j for s in shots for j in s.emitters if j not in config.trusted_emitters}
+    )
     why = ""
     att: _Attempt | None = None
     dropped: tuple[int, ...] = ()
@@ -496,7 +502,7 @@ def _fallback(
     why: str,
     att: _Attempt | None,
 ) -> FusionResult:
-    """Fuse only the exact emitters' bearings (FY00, FY01) if they agree with the prior;
+    """Fuse only the trusted emitters' bearings (FY00, FY01) if they agree with the prior;
     the rejection still counts towards a reset."""
     exact_only = usable_snapshots(
         [Snapshot(s.local_xy, *_keep(s, uncertain)) for s in shots] if uncertain else []
