@@ -48,9 +48,7 @@ def golden_schedule() -> list[tuple[int, ...]]:
         return [tuple(r) for r in json.loads(GOLDEN.read_text())["schedule"]]
     from simhost.planner import plan
 
-    return list(
-        plan(table9_xy(), explore="predict", seed=1, float32_transport=True).schedule
-    )
+    return list(plan(table9_xy(), explore="predict", seed=1, float32_transport=True).schedule)
 
 
 def today_predict(
@@ -175,7 +173,8 @@ def print_table(rows: list[dict], seeds: list[int]) -> None:
             f"{r['bound_m']:>9.3g} {ratio:>7} {r['nees']:>5.2f} {100 * r['in_2sigma']:>5.1f}% "
             f"{r['n_estimates']:>5} {today:>9}  {r['target']}"
         )
-    print(f"(mean time per simulated mission {statistics.mean(r['s_per_mission'] for r in rows):.2f} s)")
+    mean_s = statistics.mean(r["s_per_mission"] for r in rows)
+    print(f"(mean time per simulated mission {mean_s:.2f} s)")
 
 
 def print_crlb(schedule: list[tuple[int, ...]]) -> None:

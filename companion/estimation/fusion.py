@@ -44,8 +44,8 @@ from companion.estimation.fix import (
     initial_origin,
     usable_snapshots,
 )
-from companion.estimation.model import EmitterBelief, JointPrior, Snapshot
 from companion.estimation.information import linearisation_variance_m2
+from companion.estimation.model import EmitterBelief, JointPrior, Snapshot
 from companion.estimation.solver import Solution, origin_information, solve
 from protocol.geometry import Formation
 from protocol.ids import REFERENCE_IDS
@@ -59,16 +59,42 @@ _RANK_RATIO = 1e-8
 STATUSES = ("fused", "partial", "rejected", "reset", "no_data")
 
 
+def chi2_survival(x: float, dof: int) -> float:
+    """P(chi2_dof > x) for an integer ``dof`` >= 1, exact (no scipy: a daemon's first round
+    should not pay its 1 s import): ``Q(x; 1) = erfc(sqrt(x/2))``, ``Q(x; 2) = exp(-x/2)`` and
+    ``Q(x; k + 2) = Q(x; k) + (x/2)^(k/2) exp(-x/2) / Gamma(k/2 + 1)``."""
+    if x <= 0:
+        return 1.0
+    half = 0.5 * x
+    if dof % 2:
+        q, k = math.erfc(math.sqrt(half)), 1
+    else:
+        q, k = math.exp(-half), 2
+    while k < dof:
+        q += math.exp((0.5 * k) * math.log(half) - half - math.lgamma(0.5 * k + 1.0))
+        k += 2
+    return min(q, 1.0)
+
+
 @lru_cache(maxsize=256)
 def chi2_gate(dof: int, probability: float) -> float:
-    """The ``probability`` quantile of a chi-square with ``dof`` degrees of freedom."""
+    """The ``probability`` quantile of a chi-square with ``dof`` degrees of freedom (bisection
+    on :func:`chi2_survival`, to 1e-10 relative); ``inf`` for ``dof`` <= 0."""
     if dof <= 0:
         return math.inf
-    if dof == 2:  # closed form, no scipy needed for the common case
-        return -2.0 * math.log1p(-probability)
-    from scipy.special import chdtri
-
-    return float(chdtri(dof, 1.0 - probability))
+    tail = 1.0 - probability
+    lo, hi = 0.0, max(1.0, float(dof))
+    while chi2_survival(hi, dof) > tail:
+        hi *= 2.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if chi2_survival(mid, dof) > tail:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo <= 1e-10 * hi:
+            break
+    return 0.5 * (lo + hi)
 
 
 @dataclass(frozen=True)
@@ -81,8 +107,8 @@ class EstimatorConfig:
     the random walk of the local origin per round (per axis); ``gate_probability`` the
     chi-square gates; ``reset_after`` consecutive rejections before the prior is widened to
     ``reset_std_m``; ``robust`` enables dropping a wrong-track emitter (any but
-    ``trusted_emitters``, whose labels the sensor always gives: FY00, FY01); ``linearisation_factor``
-    scales the offset variance that covers linearisation errors
+    ``trusted_emitters``, whose labels the sensor always gives: FY00, FY01);
+    ``linearisation_factor`` scales the offset variance that covers linearisation errors
     (:func:`companion.estimation.information.linearisation_variance_m2`; 0 disables).
     """
 
@@ -194,7 +220,8 @@ class FusionResult:
 
     ``status``: "fused", "partial" (the round disagreed; only its FY00/FY01 bearings were
     fused), "rejected" (estimate = prior after the predict step), "reset" (the prior was
-    widened and the round fused), "no_data" (no snapshot with two bearings). ``chi2_round``/``dof_round`` the round's internal consistency,
+    widened and the round fused), "no_data" (no snapshot with two bearings).
+    ``chi2_round``/``dof_round`` the round's internal consistency,
     ``chi2_innovation``/``dof_innovation`` its agreement with the prior; ``dropped_emitters``
     emitters whose bearings were rejected as a wrong track; ``reason`` a human-readable why.
     """
@@ -327,14 +354,17 @@ def _attempt(
     x0 = np.zeros(n_x)
     x0[:2] = full.x[:2]
     lik = solve(shots, xy, sigma, x0, np.zeros(n_x), s_lik, offset_ids=pr.ids)
-    try:  # the round alone may sit far from a wrong prior: also start from its closed form
-        x0[:2] = initial_origin(shots, beliefs)
-    except DegenerateFix:
-        pass
-    else:
-        alt = solve(shots, xy, sigma, x0, np.zeros(n_x), s_lik, offset_ids=pr.ids)
-        if alt.cost < lik.cost:
-            lik = alt
+    dof_max = lik.n_bearings - lik.n_snapshots
+    if lik.cost > chi2_gate(max(dof_max, 1), cfg.gate_probability):
+        # no fit near the prior: the round alone may sit far from it, start from its closed form
+        try:
+            x0[:2] = initial_origin(shots, beliefs)
+        except DegenerateFix:
+            pass
+        else:
+            alt = solve(shots, xy, sigma, x0, np.zeros(n_x), s_lik, offset_ids=pr.ids)
+            if alt.cost < lik.cost:
+                lik = alt
     info = origin_information(lik.jtj)
     lam = np.linalg.eigvalsh(info)
     rank = int(np.sum(lam > _RANK_RATIO * float(lam[-1]))) if lam[-1] > 0 else 0
@@ -406,9 +436,7 @@ def fuse_round(
         return FusionResult(prior, "no_data", "no snapshot with two bearings")
     check_beliefs(shots, bel)
     # a wrong track can only carry a label the sensor does not give itself
-    uncertain = sorted(
-        {j for s in shots for j in s.emitters if j not in config.trusted_emitters}
-    )
+    uncertain = sorted({j for s in shots for j in s.emitters if j not in config.trusted_emitters})
     why = ""
     att: _Attempt | None = None
     dropped: tuple[int, ...] = ()
@@ -446,9 +474,7 @@ def fuse_round(
     return _fallback(prior, shots, bel, joint, config, round_index, uncertain, why, att)
 
 
-def _consistent(
-    pending: tuple[tuple[FloatArray, FloatArray], ...], cfg: EstimatorConfig
-) -> bool:
+def _consistent(pending: tuple[tuple[FloatArray, FloatArray], ...], cfg: EstimatorConfig) -> bool:
     """Do the rejected rounds agree with each other (then the prior is what is wrong)?"""
     info_sum = sum(i for _, i in pending)
     vec = sum(i @ x for x, i in pending)
@@ -519,9 +545,7 @@ def _fallback(
                 rejected_in_row=prior.rejected_in_row + 1,
                 pending=prior.pending,
             )
-            return _result(
-                est, "partial", f"{why}; fused FY00/FY01 only", ref, tuple(uncertain)
-            )
+            return _result(est, "partial", f"{why}; fused FY00/FY01 only", ref, tuple(uncertain))
     return _rejected(prior, why, att)
 
 

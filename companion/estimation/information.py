@@ -23,7 +23,7 @@ BoolArray = NDArray[np.bool_]
 
 
 def direction_gradients(receiver_xy: ArrayLike, emitter_xy: ArrayLike) -> FloatArray:
-    """``(d_y, -d_x)/|d|^2`` for d = e - p; receiver (..., 2), emitters (..., E, 2) -> (..., E, 2)."""
+    """``(d_y, -d_x)/|d|^2``, d = e - p: receiver (..., 2), emitters (..., E, 2) -> (..., E, 2)."""
     p = np.asarray(receiver_xy, dtype=float)[..., None, :]
     d = np.asarray(emitter_xy, dtype=float) - p
     n2 = d[..., 0] ** 2 + d[..., 1] ** 2

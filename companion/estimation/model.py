@@ -95,9 +95,8 @@ class EmitterBelief:
     """Where a receiver assumes an emitter is: ``xy`` (formation frame) with the offset of the
     emitter's true position from it modelled as ``N(0, cov_m2)``.
 
-    ``epoch`` identifies the emitter's current position: the round at which it last moved
-    (:data:`NEVER_MOVED` before its first move). A receiver that heard the emitter before keeps
-    what it learnt about its offset while the epoch is unchanged and forgets it when it changes.
+    ``epoch`` the round at which the emitter last moved (:data:`NEVER_MOVED` before its first
+    move): what a broadcast belief would be stamped with; the estimator does not need it.
     """
 
     xy: tuple[float, float]
@@ -132,8 +131,8 @@ def desired_beliefs(
     epochs: Mapping[int, int] | None = None,
 ) -> dict[int, EmitterBelief]:
     """Every emitter at its desired place (what the companion assumes), with the covariances
-    ``cov_m2[j]`` (a 2x2, or a variance meaning ``variance * I``; default 0: exact) and epochs ``epochs[j]`` (default :data:`NEVER_MOVED`).
-    FY00 and FY01 are always exact."""
+    ``cov_m2[j]`` (a 2x2, or a variance meaning ``variance * I``; default 0: exact) and epochs
+    ``epochs[j]`` (default :data:`NEVER_MOVED`). FY00 and FY01 are always exact."""
     out: dict[int, EmitterBelief] = {}
     for j in emitters:
         k = formation.check_id(j)

@@ -58,7 +58,9 @@ IntArray = NDArray[np.int64]
 
 @dataclass(frozen=True)
 class NetworkModel:
-    """Parameters of the formation covariance model (module docstring)."""
+    """Parameters of the formation covariance model (module docstring). ``miss_probability``:
+    the chance a bearing is missed (the model cannot know which, so it counts the expected
+    information; the receiver itself fuses what it heard)."""
 
     formation: Formation
     noise_std_rad: float
@@ -68,12 +70,15 @@ class NetworkModel:
     odometry_drift_m: float = 0.0
     min_noise_std_rad: float = 1e-9
     linearisation_factor: float = 1.0
+    miss_probability: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("noise_std_rad", "hover_std_m", "odometry_drift_m", "linearisation_factor"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be finite and >= 0, got {v!r}")
+        if not 0.0 <= self.miss_probability < 1.0:
+            raise ValueError(f"miss_probability must be in [0, 1), got {self.miss_probability}")
         if not (math.isfinite(self.start_std_m) and self.start_std_m > 0):
             raise ValueError(f"start_std_m must be finite and > 0, got {self.start_std_m!r}")
         if self.snapshots < 1:
@@ -81,7 +86,11 @@ class NetworkModel:
 
     @property
     def sigma_rad(self) -> float:
-        return max(self.noise_std_rad, self.min_noise_std_rad)
+        """The bearing noise the model updates with: the configured one (floored), widened by
+        ``1/sqrt(1 - miss_probability)`` so a round carries its expected information."""
+        return max(self.noise_std_rad, self.min_noise_std_rad) / math.sqrt(
+            1.0 - self.miss_probability
+        )
 
     @property
     def circle(self) -> tuple[int, ...]:

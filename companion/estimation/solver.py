@@ -44,8 +44,8 @@ class Solution:
 
     ``x`` (2 + 2m,) and ``cov_x`` its covariance (marginal over hover and headings);
     ``heading_rad`` (K,) per snapshot; ``cost`` the minimum of the whitened sum of squares (a
-    chi-square under the model); ``info_o`` (2, 2) the information on ``o`` from everything but
-    any prior rows on ``o`` itself... see :func:`origin_information`; ``n_bearings`` and
+    chi-square under the model); ``jtj`` the Gauss-Newton information of every parameter at the
+    solution (:func:`origin_information` profiles it to ``o``); ``n_bearings`` and
     ``n_snapshots`` count what was used; ``iterations`` the Gauss-Newton steps taken.
     """
 
@@ -201,7 +201,7 @@ def solve(
         raise DegenerateFix("a snapshot was taken on an emitter's assumed position")
     cost = float(r @ r)
     it = 0
-    for it in range(1, max_iterations + 1):  # noqa: B007 - reported below
+    for it in range(1, max_iterations + 1):
         jac = jacobian(g)
         step = np.linalg.lstsq(jac, -r, rcond=None)[0]
         if not np.all(np.isfinite(step)):

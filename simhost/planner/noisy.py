@@ -18,7 +18,8 @@ Round r of :func:`simulate_noisy_mission`:
    position estimate, as if published), "independent" (desired places, the model's per-drone
    covariances, cross terms dropped: an ablation) or "exact" (the true positions: an oracle);
 4. and applies the control law (:func:`companion.estimation.control_step`); a target beyond
-   ``max_offset_m`` of the start is refused (the vehicle holds), as the companion does.
+   ``max_offset_m`` of the start is refused (the vehicle holds), as the companion does; with
+   ``float32_transport`` every target is rounded through float32, as MAVLink carries it.
 
 Returns the true positions, each receiver's estimate and covariance per round.
 """
@@ -46,6 +47,7 @@ from companion.estimation import (
     initial_estimate_at_desired,
     initial_network_state,
 )
+from companion.peje import float32_quantize
 from companion.round_logic import DEFAULT_MAX_OFFSET_M
 from protocol.geometry import PAPER_FORMATION, TWO_PI, Formation
 from simhost.sensor import SensorModel
@@ -61,9 +63,10 @@ _TRACK_STREAM = 0x7A1C
 class NoisyMissionConfig:
     """The world (noise, hover, faults) and what the estimator assumes about it.
 
-    ``estimator`` defaults to an :class:`EstimatorConfig` with the true noise and hover;
-    ``start_std_m`` is the prior every drone starts with (around its desired place) and the
-    schedule model's start covariance.
+    ``estimator`` defaults to an :class:`EstimatorConfig` with the true noise (and, without the
+    network model, the true hover); ``start_std_m`` is the prior every drone starts with (around
+    its desired place) and the network model's start covariance; ``miss_probability`` is also
+    what the network model assumes.
     """
 
     noise_std_rad: float = 0.0
@@ -78,6 +81,7 @@ class NoisyMissionConfig:
     control: ControlConfig = field(default_factory=ControlConfig)
     formation: Formation = PAPER_FORMATION
     max_offset_m: float = DEFAULT_MAX_OFFSET_M
+    float32_transport: bool = False
 
     def __post_init__(self) -> None:
         if self.beliefs not in BELIEF_MODES:
@@ -109,6 +113,7 @@ class NoisyMissionConfig:
             odometry_drift_m=est.odometry_drift_m,
             min_noise_std_rad=est.min_noise_std_rad,
             linearisation_factor=est.linearisation_factor,
+            miss_probability=self.miss_probability,
         )
 
 
@@ -281,7 +286,9 @@ def simulate_noisy_mission(
             labels = tuple(sorted({j for s in shots for j in s.emitters}))
             beliefs = _beliefs(cfg.beliefs, cfg, labels, pos, local, net_state, estimates)
             joint = (
-                net_state.joint_prior(k, labels) if cfg.beliefs in ("network", "broadcast") else None
+                net_state.joint_prior(k, labels)
+                if cfg.beliefs in ("network", "broadcast")
+                else None
             )
             res = fuse_round(estimates[k], shots, beliefs, est_cfg, joint=joint, round_index=r)
             row[k] = res.status
@@ -291,7 +298,11 @@ def simulate_noisy_mission(
             est_xy[r, k] = est.position_xy(local[k])
             est_cov[r, k] = est.cov_m2
             dec = control_step(est, desired[k], target[k], cfg.control)
-            t = dec.target_local_xy
+            t = (
+                float32_quantize(dec.target_local_xy)
+                if cfg.float32_transport
+                else dec.target_local_xy
+            )
             if dec.moved and math.hypot(t[0], t[1]) <= cfg.max_offset_m:
                 target[k] = t
                 moved[r, k] = True

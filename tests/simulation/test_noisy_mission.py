@@ -35,17 +35,21 @@ def _worst_bound(sigma_deg: float, k: int = 1) -> float:
     return float(np.max(crlb_rms_m(GOLDEN_PREDICT_SEED1, math.radians(sigma_deg), k)[2:]))
 
 
+@pytest.mark.slow
 def test_consistency_at_half_a_degree() -> None:
-    """>= 200 receiver-rounds: mean NEES (2 dof) in [1.4, 3.0], the 2-sigma ellipse holds the
-    truth in 76-96 % of them."""
-    nees = np.concatenate([_fly(0.5, s).nees().ravel() for s in SEEDS])  # type: ignore[attr-defined]
+    """Mean NEES (2 dof) in [1.4, 3.0] and the 2-sigma ellipse holding the truth in 76-96 % of
+    the receiver-rounds. Errors are correlated within a mission (per-seed means 0.95-3.8 over
+    seeds 11-30, all seeds 1.90 and 86.9 %), so ten missions (1900 receiver-rounds)."""
+    nees = np.concatenate([_fly(0.5, s).nees().ravel() for s in range(11, 21)])  # type: ignore[attr-defined]
     nees = nees[np.isfinite(nees)]
     assert nees.size >= 200
     assert 1.4 <= float(np.mean(nees)) <= 3.0
     assert 0.76 <= float(np.mean(nees <= 4.0)) <= 0.96
 
 
-@pytest.mark.parametrize(("sigma_deg", "k"), [(0.1, 1), (0.1, 10), (1.0, 1)])
+@pytest.mark.parametrize(
+    ("sigma_deg", "k"), [(0.1, 1), pytest.param(0.1, 10, marks=pytest.mark.slow), (1.0, 1)]
+)
 def test_final_error_within_three_bounds(sigma_deg: float, k: int) -> None:
     finals = [_fly(sigma_deg, s, snapshots=k).final_max_error_m for s in SEEDS]  # type: ignore[attr-defined]
     assert statistics.median(finals) <= 3.0 * _worst_bound(sigma_deg, k)

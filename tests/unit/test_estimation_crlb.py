@@ -32,7 +32,9 @@ def _bearings(theta: np.ndarray, emitters: np.ndarray) -> np.ndarray:
     return np.arctan2(d[:, 1], d[:, 0]) - theta[2]
 
 
-def _fd_information(p: np.ndarray, emitters: np.ndarray, sigma: float, h: float = 1e-5) -> np.ndarray:
+def _fd_information(
+    p: np.ndarray, emitters: np.ndarray, sigma: float, h: float = 1e-5
+) -> np.ndarray:
     """Fisher information of p from one snapshot: finite-difference Jacobian of the bearings in
     (p, psi), J^T J / sigma^2, the heading eliminated as a scalar nuisance
     ``A_pp - A_p,psi A_psi,psi^-1 A_psi,p`` (no projection matrix)."""

@@ -33,7 +33,9 @@ def _em(ids: tuple[int, ...]) -> dict[int, np.ndarray]:
     return {j: DES[j] for j in ids}
 
 
-def _converged(rng: np.random.Generator, k: int, origin: np.ndarray, sigma: float) -> OriginEstimate:
+def _converged(
+    rng: np.random.Generator, k: int, origin: np.ndarray, sigma: float
+) -> OriginEstimate:
     cfg = EstimatorConfig(noise_std_rad=sigma)
     est = initial_estimate_at_desired(F, k, std_m=10.0)
     for r in range(12):

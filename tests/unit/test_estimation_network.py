@@ -58,9 +58,7 @@ def test_hearing_an_uncertain_emitter_correlates_the_errors() -> None:
     prior = state.joint_prior(7, (0, 1, 4, 6))
     assert prior.offset_ids == (4, 6)
     assert prior.cov[:2, :2] == pytest.approx(state.own_cov(7))
-    assert prior.cov[2:4, 4:6] == pytest.approx(
-        state.cov[2 * ij : 2 * ij + 2, 2 * ik : 2 * ik + 2]
-    )
+    assert prior.cov[2:4, 4:6] == pytest.approx(state.cov[2 * ij : 2 * ij + 2, 2 * ik : 2 * ik + 2])
     hovering = NetworkModel(F, sigma, hover_std_m=0.1)
     hp = initial_network_state(hovering).joint_prior(7, (0, 1, 4))
     assert hp.offset_ids == (0, 1, 4)

@@ -41,7 +41,9 @@ def test_fitness_prefers_informative_schedules() -> None:
     table = gene_table(F)
     refs_only = np.zeros((1, 30), dtype=np.int64)  # code 0: nobody but FY00, FY01
     golden = table.codes(GOLDEN_PREDICT_SEED1)[None]
-    assert expected_final_error_m(refs_only, MODEL)[0] > 10 * expected_final_error_m(golden, MODEL)[0]
+    assert (
+        expected_final_error_m(refs_only, MODEL)[0] > 10 * expected_final_error_m(golden, MODEL)[0]
+    )
 
 
 def test_noise_evaluator_drives_the_ga() -> None:

@@ -39,6 +39,8 @@ PURE_MODULES = (
     "simhost.planner.mission",
     "simhost.planner.metrics",
     "simhost.planner.starts",
+    "simhost.planner.noisy",
+    "simhost.planner.noise_fitness",
 )
 
 
