@@ -8,11 +8,12 @@ over seeds of the final max formation error, next to the worst drone's CRLB
 single-snapshot predict step (``companion.peje.predict_step``) on the same bearings.
 
     .venv/bin/python benchmarks/noise_accuracy.py [--seeds 11,12,13] [--crlb] [--plan]
-        [--plan-seeds 100-109] [--cases all|quick]
+        [--plan-seeds 100-109] [--cases all|quick|none] [--ablations]
 
 ``--crlb`` prints the bound for the golden and a round-robin schedule; ``--plan`` runs the GA
 with the noise-aware fitness (``simhost.planner.noise_fitness``) at 0.5 degrees and flies its
-schedule against the golden one.
+schedule against the golden one; ``--ablations`` flies the design alternatives of
+``docs/noise.md`` (independent emitter errors, no linearisation term, deadbands...).
 """
 
 from __future__ import annotations
@@ -27,7 +28,13 @@ from pathlib import Path
 
 import numpy as np
 
-from companion.estimation import crlb_rms_m, snapshot_bound_m
+from companion.estimation import (
+    ControlConfig,
+    EstimatorConfig,
+    crlb_rms_m,
+    network_crlb_rms_m,
+    snapshot_bound_m,
+)
 from companion.estimation.network import NetworkModel
 from companion.peje import angle_emitters, predict_step
 from companion.round_logic import hold_refused
@@ -200,6 +207,11 @@ def print_crlb(schedule: list[tuple[int, ...]]) -> None:
         f"  one snapshot, three emitters, 0.1 deg: worst {worst[0]:.3f} m "
         f"(receiver FY0{worst[1]}, emitters FY00, FY01, FY0{worst[2]})"
     )
+    cen = network_crlb_rms_m(schedule, math.radians(0.1))[2:]
+    print(
+        f"  centralised (all bearings pooled, every origin unknown), golden, 0.1 deg: worst "
+        f"{cen.max():.4f}  per drone {np.round(cen, 3).tolist()}"
+    )
     model = NetworkModel(f, math.radians(0.1))
     tab = table.codes(schedule)[None]
     print(
@@ -238,6 +250,48 @@ def run_plan(schedule: list[tuple[int, ...]], seeds: list[int], sigma_deg: float
     print(f"  reduction: {100 * (1 - res['noise-aware'] / res['golden']):.1f} % (target >= 20 %)")
 
 
+ABLATIONS: tuple[tuple[str, float, dict, dict, dict], ...] = (
+    # name, sigma_deg, NoisyMissionConfig kw, EstimatorConfig kw, ControlConfig kw
+    ("network model (default)", 0.1, {}, {}, {}),
+    ("independent emitter errors", 0.1, {"beliefs": "independent"}, {}, {}),
+    ("broadcast positions", 0.1, {"beliefs": "broadcast"}, {}, {}),
+    ("exact emitters (oracle)", 0.1, {"beliefs": "exact"}, {}, {}),
+    ("no linearisation term", 0.1, {}, {"linearisation_factor": 0.0}, {}),
+    ("deadband 0", 0.1, {}, {}, {"deadband_sigma": 0.0}),
+    ("deadband 1 sigma", 0.1, {}, {}, {"deadband_sigma": 1.0}),
+    ("deadband 0 at 1 deg", 1.0, {}, {}, {"deadband_sigma": 0.0}),
+    ("deadband 0.5 at 1 deg (default)", 1.0, {}, {}, {}),
+    ("deadband 1 sigma at 1 deg", 1.0, {}, {}, {"deadband_sigma": 1.0}),
+    ("noise-free, linearisation term", 0.0, {}, {}, {}),
+    ("noise-free, no linearisation term", 0.0, {}, {"linearisation_factor": 0.0}, {}),
+    ("0.01 deg, no linearisation term", 0.01, {}, {"linearisation_factor": 0.0}, {}),
+)
+
+
+def run_ablations(schedule: list[tuple[int, ...]], seeds: list[int]) -> None:
+    print(f"\nDesign ablations (seeds {seeds[0]}..{seeds[-1]}): median final max error, NEES")
+    for name, sig, world, est, ctl in ABLATIONS:
+        sigma = math.radians(sig)
+        cfg = NoisyMissionConfig(
+            noise_std_rad=sigma,
+            estimator=EstimatorConfig(noise_std_rad=sigma, **est) if est else None,
+            control=ControlConfig(**ctl),
+            **world,
+        )
+        fin, nees = [], []
+        for s in seeds:
+            m = simulate_noisy_mission(table9_xy(), schedule, cfg, s)
+            fin.append(m.final_max_error_m)
+            n = m.nees()
+            nees.append(n[np.isfinite(n)])
+        a = np.concatenate(nees)
+        inside = 100 * float(np.mean(a <= 4))
+        print(
+            f"  {name:<36} sigma {sig:>4} deg  final {statistics.median(fin):>9.3g} m  "
+            f"worst seed {max(fin):>9.3g} m  NEES {np.mean(a):6.2f}  in 2s {inside:5.1f} %"
+        )
+
+
 def _seeds(text: str) -> list[int]:
     if "-" in text and "," not in text:
         a, b = text.split("-")
@@ -253,6 +307,7 @@ def main() -> None:
     ap.add_argument("--plan", action="store_true")
     ap.add_argument("--plan-seeds", default="100-109")
     ap.add_argument("--plan-sigma-deg", type=float, default=0.5)
+    ap.add_argument("--ablations", action="store_true")
     args = ap.parse_args()
     schedule = golden_schedule()
     seeds = _seeds(args.seeds)
@@ -263,6 +318,8 @@ def main() -> None:
         print_crlb(schedule)
     if args.plan:
         run_plan(schedule, _seeds(args.plan_seeds), args.plan_sigma_deg)
+    if args.ablations:
+        run_ablations(schedule, seeds)
 
 
 if __name__ == "__main__":

@@ -17,7 +17,12 @@ from companion.estimation.control import (
     control_step,
     desired_local_xy,
 )
-from companion.estimation.crlb import crlb_information, crlb_rms_m, snapshot_bound_m
+from companion.estimation.crlb import (
+    crlb_information,
+    crlb_rms_m,
+    network_crlb_rms_m,
+    snapshot_bound_m,
+)
 from companion.estimation.errors import DegenerateFix, InvalidSnapshot
 from companion.estimation.fix import Fix, ml_fix
 from companion.estimation.fusion import (
@@ -84,6 +89,7 @@ __all__ = [
     "initial_estimate_at_desired",
     "initial_network_state",
     "ml_fix",
+    "network_crlb_rms_m",
     "own_covariances",
     "rms_from_information",
     "round_information",

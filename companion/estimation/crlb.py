@@ -9,7 +9,8 @@ Measured (``benchmarks/noise_accuracy.py --crlb``): Table 9 formation, the golde
 schedule (``/work/golden/plan-predict-1.json``, 30 rounds), emitters and receivers at their
 desired places: worst drone 0.098 m at 0.1 degrees (one snapshot a round), 0.031 m with ten,
 0.98 m at 1 degree; round-robin (one circle emitter a round): 0.097 m at 0.1 degrees. One
-snapshot with three emitters, worst receiver and emitter: 1.464 m at 0.1 degrees.
+snapshot with three emitters, worst receiver and emitter: 1.464 m at 0.1 degrees. Pooling every
+drone's bearings (:func:`network_crlb_rms_m`, a centralised estimator): 0.088 m at 0.1 degrees.
 """
 
 from __future__ import annotations
@@ -20,7 +21,11 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from companion.estimation.information import rms_from_information, round_information
+from companion.estimation.information import (
+    rms_from_information,
+    round_information,
+    round_information_full,
+)
 from protocol.geometry import PAPER_FORMATION, Formation
 
 FloatArray = NDArray[np.float64]
@@ -104,3 +109,48 @@ def snapshot_bound_m(receiver_xy: ArrayLike, emitter_xy: ArrayLike, noise_std_ra
         np.asarray(receiver_xy, dtype=float), np.asarray(emitter_xy, dtype=float), noise_std_rad
     )
     return float(rms_from_information(info))
+
+
+def network_crlb_rms_m(
+    schedule: Sequence[Sequence[int]],
+    noise_std_rad: float,
+    snapshots_per_round: int = 1,
+    formation: Formation = PAPER_FORMATION,
+    prior_std_m: float = 10.0,
+) -> FloatArray:
+    """Per-drone RMS bound (N,) of a *centralised* estimator: every circle drone's origin unknown
+    (prior ``N(., prior_std_m^2 I)``), every bearing of the mission pooled, FY00 and FY01 exact,
+    the geometry linearised at the desired places. A receiver's bearing to an emitter informs
+    both; the decentralised estimator cannot use what others measured of it, so this bound can
+    be below :func:`crlb_rms_m` (Table 9, golden schedule, 0.1 degrees: 0.088 m against 0.098 m).
+    ``inf`` for FY00 and FY01 (exact, not estimated)."""
+    if not (math.isfinite(noise_std_rad) and noise_std_rad > 0):
+        raise ValueError(f"noise_std_rad must be finite and > 0, got {noise_std_rad!r}")
+    rounds = _check_schedule(schedule, formation)
+    des = formation.all_desired_xy()
+    n = formation.n_drones
+    circle = list(formation.non_reference_ids)
+    col = {k: 2 * i for i, k in enumerate(circle)}
+    m = 2 * len(circle)
+    info = np.eye(m) / prior_std_m**2
+    for em in rounds:
+        if len(em) < 2:
+            continue
+        for k in range(n):
+            if k in em or k not in col:
+                continue
+            full = round_information_full(
+                des[k], des[em], noise_std_rad, snapshots_per_round
+            )  # on [p_k, d_e...]
+            sel = np.zeros((2 + 2 * len(em), m))
+            sel[0, col[k]] = sel[1, col[k] + 1] = 1.0
+            for i, j in enumerate(em):
+                if j in col:  # an emitter's offset is its own origin error
+                    sel[2 + 2 * i, col[j]] = sel[3 + 2 * i, col[j] + 1] = 1.0
+            info += sel.T @ full @ sel
+    cov = np.linalg.inv(info)
+    out = np.full(n, np.inf)
+    for k in circle:
+        c = col[k]
+        out[k] = math.sqrt(cov[c, c] + cov[c + 1, c + 1])
+    return out

@@ -17,13 +17,17 @@ One round (:func:`fuse_round`):
    covariance says it knows less than the model (a rejected round, a reset);
 3. solve the MAP of the prior and the round's snapshots (``companion.estimation.solver``) and,
    apart, the round's likelihood alone (flat prior on ``o``);
-4. consistency: ``chi2_round`` (the likelihood's minimum, ``bearings - snapshots - rank`` dof)
-   tests the bearings against each other: a failure that passes with one uncertain emitter
-   dropped is a wrong track (another drone's bearing under this emitter's label) and that
-   emitter's bearings are dropped; ``chi2_innovation = cost_MAP - cost_round`` (dof = rank of the
-   round's information on ``o``) tests the round against the prior. Over the gate
-   (``gate_probability``) the round is rejected; ``reset_after`` rejections in a row mean the
-   prior is what is wrong: it is widened to ``reset_std_m`` and the round fused.
+4. consistency: ``chi2_round`` (the likelihood's minimum, ``bearings - snapshots - rank`` dof;
+   with no redundancy an exact fit must still exist) tests the bearings against each other: a
+   failure that passes with one emitter dropped is a wrong track (another drone's bearing under
+   this emitter's label; FY00 and FY01 are never mislabelled) and that emitter's bearings are
+   dropped. ``chi2_innovation = cost_MAP - cost_round`` (dof = rank of the round's information
+   on ``o``) and the MAP's whole cost test the round against the prior;
+5. a round that fails is not fused, but its FY00/FY01 bearings are if they agree with the prior
+   ("partial"); its round-alone fix is kept (``OriginEstimate.pending``). When the last
+   ``reset_after`` rejected rounds agree with each other (chi-square of their fixes about their
+   mean), the prior is what is wrong: it is widened to ``reset_std_m`` and the round fused
+   ("reset"). Rejected rounds that disagree among themselves were outliers and reset nothing.
 """
 
 from __future__ import annotations

@@ -11,6 +11,9 @@ information on ``p`` is the Schur complement over ``psi`` and the ``d_j``:
 (``G`` the direction gradients ``(d_y, -d_x)/|d|^2``). The Sigma form needs no inverse of Sigma,
 so exact emitters (``Sigma_j = 0``, FY00 and FY01) are handled as they are. With every
 ``Sigma_j = 0`` this is the Cramer-Rao information of the issue's bound.
+
+:func:`round_information_full` is ``F`` itself (on ``[p, d_1..d_E]``, optionally with a per-round
+hover profiled), :func:`round_information` its Schur complement onto ``p``.
 """
 
 from __future__ import annotations

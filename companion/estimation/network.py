@@ -7,7 +7,8 @@ its own estimation error ``e_j`` (it flew to ``desired - o_hat_j``, so its true 
 ``desired_j - e_j``). Worse, ``e_j`` is built from bearings to drones that were themselves off,
 among them, often, the receiver: ``e_j`` and the receiver's own error ``e_k`` are correlated.
 Treating them as independent makes every receiver over-confident: measured on Table 9 at
-0.1 degrees, the mean NEES grew from 2 to 5 over 30 rounds with independent emitter errors.
+0.1 degrees (10 seeds, ``benchmarks/noise_accuracy.py --ablations``), mean NEES 3.33 and 76 %
+inside the 2-sigma ellipse with independent emitter errors, 1.69 and 90 % with this model.
 
 What. In the linearised model at the desired geometry the errors of all the drones' estimates
 are linear in the start offsets, the bearing noise and the hover, and their joint covariance

@@ -10,6 +10,7 @@ import pytest
 from companion.estimation import (
     crlb_information,
     crlb_rms_m,
+    network_crlb_rms_m,
     rms_from_information,
     round_information,
     snapshot_bound_m,
@@ -143,6 +144,21 @@ def test_hover_is_profiled_like_an_offset() -> None:
     hover = round_information(p, em, sigma, 4, emitter_cov_m2=np.eye(2) * 0.01)
     full = round_information_full(p, em, sigma, 4, hover_std_m=0.1)
     assert full[:2, :2] == pytest.approx(hover, rel=1e-9)
+
+
+def test_centralised_bound() -> None:
+    """Pooling every bearing (the emitters' origins unknown too) informs each drone also by
+    what others measured of it: below the per-drone bound on the golden schedule; with only
+    FY00 and FY01 emitting nothing couples the drones and it is the per-drone one plus prior."""
+    sigma = math.radians(0.1)
+    cen = network_crlb_rms_m(GOLDEN_PREDICT_SEED1, sigma)
+    assert np.all(np.isinf(cen[:2]))
+    assert np.all(cen[2:] < crlb_rms_m(GOLDEN_PREDICT_SEED1, sigma)[2:])
+    refs = [(0, 1)] * 4
+    got = network_crlb_rms_m(refs, sigma, prior_std_m=3.0)
+    for k in F.non_reference_ids:
+        info = crlb_information(refs, sigma)[k] + np.eye(2) / 9.0
+        assert got[k] == pytest.approx(math.sqrt(np.trace(np.linalg.inv(info))), rel=1e-9)
 
 
 def test_singular_information_has_infinite_bound() -> None:
