@@ -2,6 +2,16 @@
 
 Zenoh callbacks only copy the payload into a bounded queue (``Inbox``); the daemon's single worker
 thread decodes and acts on it. A full queue drops the sample and counts ``queue_overflow``.
+
+Two key sets (docs/protocol.md, "Timings"):
+
+* announced (default): subscribes to ``round`` and ``uav/<k>/bearings``, publishes
+  ``uav/<k>/status``, declares the liveliness token, probes on ``uav/<k>/probe``;
+* ``onboard=True`` (silent missions): only drone k's onboard bus, ``uav/<k>/onboard/...``:
+  subscribes to ``bearings``, publishes ``status``, probes on ``probe``; no liveliness token, no
+  round subscription. With ``want_brief`` it also listens for the one pre-mission
+  ``MissionBrief`` on ``emcon/<run>/mission`` (receiving breaks no silence) until
+  :meth:`Bus.stop_brief` once it has one.
 """
 
 from __future__ import annotations
@@ -23,7 +33,7 @@ INBOX_SIZE = 1024
 
 @dataclass(frozen=True)
 class Inbound:
-    kind: str  # "round" | "bearings"
+    kind: str  # "round" | "bearings" | "mission"
     key: str
     payload: bytes
     rx_monotonic_s: float
@@ -41,8 +51,13 @@ class Bus:
         connect: list[str],
         *,
         config_file: str | Path | None = None,
+        onboard: bool = False,
+        want_brief: bool = False,
     ) -> None:
         self.run = keys.check_run(run)
+        self.onboard = onboard
+        self.want_brief = want_brief and onboard
+        self._brief_sub: object | None = None
         self.uav = keys.check_uav(uav)
         self._now = time.monotonic
         self.inbox: queue.Queue[Inbound] = queue.Queue(maxsize=INBOX_SIZE)
@@ -59,6 +74,9 @@ class Bus:
     def open(self) -> None:
         s = zenoh_session.open_client(self._connect, config_file=self._config_file)
         self._session = s
+        if self.onboard:
+            self._open_onboard(s)
+            return
         self._status_pub = s.declare_publisher(
             keys.status_key(self.run, self.uav), encoding=zenoh.Encoding.APPLICATION_JSON
         )
@@ -67,6 +85,29 @@ class Bus:
             s.declare_subscriber(keys.bearings_key(self.run, self.uav), self._on("bearings"))
         )
         self._token = s.liveliness().declare_token(keys.alive_key(self.run, self.uav))
+
+    def _open_onboard(self, s: zenoh.Session) -> None:
+        run, k = self.run, self.uav
+        if self.want_brief:
+            self._brief_sub = s.declare_subscriber(keys.mission_key(run), self._on("mission"))
+        self._status_pub = s.declare_publisher(
+            keys.onboard_status_key(run, k), encoding=zenoh.Encoding.APPLICATION_JSON
+        )
+        self._entities.append(
+            s.declare_subscriber(keys.onboard_bearings_key(run, k), self._on("bearings"))
+        )
+
+    def stop_brief(self) -> None:
+        """Stop listening for the pre-mission brief (the companion has its mission)."""
+        sub, self._brief_sub = self._brief_sub, None
+        if sub is not None:
+            with contextlib.suppress(Exception):
+                sub.undeclare()  # type: ignore[attr-defined]
+
+    def _probe_key(self) -> str:
+        if self.onboard:
+            return keys.onboard_probe_key(self.run, self.uav)
+        return keys.probe_key(self.run, self.uav)
 
     def _on(self, kind: str):
         def callback(sample: zenoh.Sample) -> None:
@@ -92,7 +133,7 @@ class Bus:
         q = self._queriers.get(timeout_s)
         if q is None:
             q = s.declare_querier(
-                keys.probe_key(self.run, self.uav),
+                self._probe_key(),
                 consolidation=zenoh.ConsolidationMode.NONE,
                 timeout=timeout_s,
             )
@@ -128,6 +169,7 @@ class Bus:
         if self._token is not None:
             with contextlib.suppress(Exception):
                 self._token.undeclare()
+        self.stop_brief()
         queriers, self._queriers = self._queriers, {}
         for q in queriers.values():
             with contextlib.suppress(Exception):

@@ -5,6 +5,14 @@ Example (drone FY03 of run ``demo``, vehicle on TCP 5790, simhost router on 7447
     emcon-companion --uav 3 --mavlink tcp:127.0.0.1:5790 \
         --zenoh-connect tcp/127.0.0.1:7447 --run demo --explore predict
 
+A silent mission (no announcements; the schedule is run on the companion's own clock, nothing
+leaves the drone; docs/protocol.md "Timings")::
+
+    emcon-companion --uav 3 --mavlink tcp:127.0.0.1:5790 --zenoh-connect tcp/127.0.0.1:7447 \
+        --run demo --timing slotted --mission plan.json --slot-s 1.0 --t0-unix-s 1731000000
+
+(without ``--mission`` it waits for the one pre-mission brief on ``emcon/<run>/mission``).
+
 Stops on SIGINT/SIGTERM within 2 s (sessions closed). Logs one JSON object per line on stderr.
 Exit codes: 0 stopped by signal, 2 bad arguments, 1 start-up failure.
 """
@@ -13,19 +21,24 @@ from __future__ import annotations
 
 import argparse
 import gc
+import math
 import signal
 import sys
 import threading
 from pathlib import Path
 
 from companion.autopilot import AUTOPILOTS, DEFAULT_AUTOPILOT, get_autopilot
-from companion.daemon import Companion, CompanionConfig
+from companion.clock import Clock, OffsetClock
+from companion.daemon import TIMINGS, Companion, CompanionConfig
 from companion.explore import explore_mode_names
 from companion.logs import LEVELS, JsonLogger
+from companion.mission_file import load_mission
 from companion.peje import SearchParams
 from companion.round_logic import DEFAULT_MAX_OFFSET_M
+from companion.slots import DEFAULT_SETTLE_S, MoveModel
 from protocol.geometry import Formation
 from protocol.mavlink import load_signing_key
+from protocol.messages import MissionBrief
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -101,28 +114,96 @@ def build_parser() -> argparse.ArgumentParser:
         help="assumed per-bearing noise std (identification)",
     )
     p.add_argument("--log-level", choices=sorted(LEVELS), default="info")
+    t = p.add_argument_group("silent missions (--timing slotted)")
+    t.add_argument(
+        "--timing",
+        choices=TIMINGS,
+        default="announced",
+        help="announced: follow the conductor's round announcements (default); slotted: run the "
+        "mission's schedule on this companion's own clock, publishing nothing off the drone",
+    )
+    t.add_argument(
+        "--mission",
+        type=Path,
+        default=None,
+        help="the mission (a MissionBrief JSON, or emcon-simhost plan --json output); without "
+        "it a slotted companion waits for the one pre-mission brief",
+    )
+    t.add_argument("--t0-unix-s", type=float, default=None, help="slot 0 starts (unix seconds)")
+    t.add_argument("--slot-s", type=float, default=None, help="slot length D (seconds)")
+    t.add_argument(
+        "--guard-s", type=float, default=None, help="moves settled this long before a slot ends"
+    )
+    t.add_argument(
+        "--clock-offset-s",
+        type=float,
+        default=0.0,
+        help="read the wall clock this many seconds off (simulates a clock error; tests)",
+    )
+    t.add_argument(
+        "--move-model",
+        choices=("instant", "kinematic"),
+        default="kinematic",
+        help="how long the vehicle takes to move (instant: SITL instant dynamics)",
+    )
+    t.add_argument("--max-speed-mps", type=float, default=10.0, help="vehicle speed limit")
+    t.add_argument("--max-accel-mps2", type=float, default=5.0, help="vehicle acceleration limit")
+    t.add_argument(
+        "--settle-s",
+        type=float,
+        default=DEFAULT_SETTLE_S,
+        help="time to see a move settled in LOCAL_POSITION_NED",
+    )
     return p
+
+
+def _mission(
+    a: argparse.Namespace, formation: Formation, search: SearchParams
+) -> MissionBrief | None:
+    """The mission of a slotted companion's ``--mission`` file (None: wait for the brief)."""
+    timing_flags = (a.t0_unix_s, a.slot_s, a.guard_s)
+    if a.timing != "slotted":
+        if a.mission is not None or any(v is not None for v in timing_flags):
+            raise ValueError("--mission, --t0-unix-s, --slot-s, --guard-s need --timing slotted")
+        return None
+    if a.mission is None:
+        if any(v is not None for v in timing_flags):
+            raise ValueError("--t0-unix-s, --slot-s and --guard-s complete a --mission file")
+        return None
+    return load_mission(
+        a.mission,
+        run=a.run,
+        t0_unix_s=a.t0_unix_s,
+        slot_s=a.slot_s,
+        guard_s=a.guard_s,
+        formation=formation,
+        search=search,
+    )
 
 
 def config_from_args(a: argparse.Namespace) -> CompanionConfig:
     if not a.zenoh_connect and a.zenoh_config is None:
         raise ValueError("give --zenoh-connect ENDPOINT or --zenoh-config FILE")
     key = load_signing_key(a.signing_key) if a.signing_key is not None else None
+    if not (math.isfinite(a.clock_offset_s) and abs(a.clock_offset_s) <= 3600):
+        raise ValueError(f"--clock-offset-s must be within ±3600 s, got {a.clock_offset_s}")
+    formation = Formation(radius_m=a.formation_radius_m, n_circle=a.n_circle)
+    search = SearchParams(
+        w=a.grid_w,
+        h=a.grid_h,
+        step0_m=a.step0_m,
+        n_inter=a.n_inter,
+        eta_inter=a.eta_inter,
+        eta_outer=a.eta_outer,
+    )
     return CompanionConfig(
         uav=a.uav,
         mavlink_url=a.mavlink,
         zenoh_connect=tuple(a.zenoh_connect),
         run=a.run,
         explore=a.explore,
-        formation=Formation(radius_m=a.formation_radius_m, n_circle=a.n_circle),
-        search=SearchParams(
-            w=a.grid_w,
-            h=a.grid_h,
-            step0_m=a.step0_m,
-            n_inter=a.n_inter,
-            eta_inter=a.eta_inter,
-            eta_outer=a.eta_outer,
-        ),
+        formation=formation,
+        search=search,
         max_offset_m=a.max_offset_m,
         altitude_m=a.altitude_m,
         signing_key=key,
@@ -133,6 +214,14 @@ def config_from_args(a: argparse.Namespace) -> CompanionConfig:
         deviation_m=a.deviation_m,
         bearing_noise_std_rad=a.bearing_noise_std_rad,
         autopilot=get_autopilot(a.autopilot),
+        timing=a.timing,
+        mission=_mission(a, formation, search),
+        move_model=MoveModel(
+            kind=a.move_model,
+            max_speed_mps=a.max_speed_mps,
+            max_accel_mps2=a.max_accel_mps2,
+            settle_s=a.settle_s,
+        ),
     )
 
 
@@ -153,7 +242,8 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
-    companion = Companion(cfg, log)
+    clock: Clock | None = OffsetClock(args.clock_offset_s) if args.clock_offset_s else None
+    companion = Companion(cfg, log, clock)
     try:
         companion.start()
         # Start-up objects (numpy, scipy, zenoh, pymavlink) never die: keep them out of the

@@ -19,3 +19,19 @@ class SystemClock:
 
     def wall(self) -> float:
         return time.time()
+
+
+class OffsetClock:
+    """A clock whose wall time reads ``offset_s`` seconds off ``base``'s (``monotonic`` is
+    unchanged: intervals stay exact). It stands for a companion whose time source is wrong by
+    ``offset_s``: ``emcon-companion --clock-offset-s`` (the simhost's ``--clock-offset`` fault)."""
+
+    def __init__(self, offset_s: float, base: Clock | None = None) -> None:
+        self.offset_s = float(offset_s)
+        self._base: Clock = base if base is not None else SystemClock()
+
+    def monotonic(self) -> float:
+        return self._base.monotonic()
+
+    def wall(self) -> float:
+        return self._base.wall() + self.offset_s

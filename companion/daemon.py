@@ -29,7 +29,7 @@ import queue
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -63,15 +63,20 @@ from companion.round_logic import (
     local_xy_of_ned,
     role_in,
 )
+from companion.slots import MoveModel, SlotExpired
 from protocol.errors import ProtocolError
 from protocol.geometry import Formation
 from protocol.messages import (
     BearingObservation,
     CompanionStatus,
+    MissionBrief,
     ProbeRequest,
     RoundAnnouncement,
     decode,
 )
+
+if TYPE_CHECKING:
+    from companion.slotted import SlotBudget
 
 COUNTERS = (
     "malformed",
@@ -88,6 +93,15 @@ COUNTERS = (
     "rounds_not_ready",
     "rounds_emitting",
 )
+# Counters of a silent mission only (announced statuses keep the set above).
+SLOTTED_COUNTERS = (
+    "rounds_late",
+    "slots_missed",
+    "observations_unused",
+    "moves_unsettled",
+    "mission_slots",
+)
+TIMINGS = ("announced", "slotted")
 
 
 @dataclass(frozen=True)
@@ -112,9 +126,21 @@ class CompanionConfig:
     deviation_m: float = 20.0  # assumed max deviation from the desired place (identification)
     bearing_noise_std_rad: float = 0.0  # assumed per-bearing noise std (identification)
     autopilot: Autopilot = field(default_factory=ArduPilot)  # the flight controller's kind
+    # "announced": rounds follow the conductor's announcements (the test harness);
+    # "slotted": a silent mission on the companion's own clock (companion.slotted)
+    timing: str = "announced"
+    mission: MissionBrief | None = None  # slotted: the mission from a file (None: wait for one)
+    move_model: MoveModel = field(default_factory=MoveModel)  # slotted: how long moves take
 
     def __post_init__(self) -> None:
         self.formation.check_id(self.uav)
+        if self.timing not in TIMINGS:
+            raise ValueError(f"timing must be one of {TIMINGS}, got {self.timing!r}")
+        if self.mission is not None:
+            if self.timing != "slotted":
+                raise ValueError("a mission file is for --timing slotted only")
+            if self.mission.run != self.run:
+                raise ValueError(f"the mission is for run {self.mission.run!r}, not {self.run!r}")
         if self.explore is not None:
             get_explore_mode(self.explore)  # UnknownExploreMode (a ValueError) names the known
         if not (math.isfinite(self.max_offset_m) and self.max_offset_m > 0):
@@ -141,8 +167,19 @@ class Companion:
         self.log = log or JsonLogger(uav=cfg.uav, run=cfg.run)
         self.clock = clock or SystemClock()
         self.book = RoundBook(cfg.run, cfg.uav, cfg.formation.n_drones)
-        self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)
-        self.bus = Bus(cfg.run, cfg.uav, list(cfg.zenoh_connect), config_file=cfg.zenoh_config)
+        slotted = cfg.timing == "slotted"
+        self.counters: dict[str, int] = dict.fromkeys(
+            COUNTERS + (SLOTTED_COUNTERS if slotted else ()), 0
+        )
+        self.search = cfg.search  # a silent mission's brief replaces it
+        self.bus = Bus(
+            cfg.run,
+            cfg.uav,
+            list(cfg.zenoh_connect),
+            config_file=cfg.zenoh_config,
+            onboard=slotted,
+            want_brief=cfg.mission is None,
+        )
         self.fc = FlightController(
             cfg.mavlink_url,
             cfg.uav,
@@ -166,6 +203,11 @@ class Companion:
             "deviation_m": cfg.deviation_m,
             "noise_std_rad": cfg.bearing_noise_std_rad,
         }
+        self._slotted = None
+        if slotted:
+            from companion.slotted import SlottedRunner
+
+            self._slotted = SlottedRunner(self)
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
@@ -177,11 +219,13 @@ class Companion:
             explore=self.cfg.explore,
             max_offset_m=self.cfg.max_offset_m,
             signing=self.cfg.signing_key is not None,
+            timing=self.cfg.timing,
         )
         self.bus.open()
         self.fc.start()
         self._publish(state="waiting_vehicle", detail="waiting for the vehicle's heartbeat")
-        self._worker = threading.Thread(target=self._loop, name="companion-worker", daemon=True)
+        loop = self._slotted.loop if self._slotted is not None else self._loop
+        self._worker = threading.Thread(target=loop, name="companion-worker", daemon=True)
         self._worker.start()
 
     def stop(self) -> None:
@@ -417,7 +461,15 @@ class Companion:
         self._run_round(ann, obs)
 
     # ------------------------------------------------------------------ one round
-    def _run_round(self, ann: RoundAnnouncement, obs: BearingObservation) -> None:
+    def _run_round(
+        self,
+        ann: RoundAnnouncement,
+        obs: BearingObservation,
+        budget: SlotBudget | None = None,
+    ) -> None:
+        """Perceive, explore, gate, send, report one round. ``budget`` (silent missions) holds
+        the round when its slot has too little time left for the work or the move, and waits
+        for the move to settle before the report."""
         cfg = self.cfg
         self._tick()
         if not self._ready or self.current_local_xy is None or self.down_m is None:
@@ -436,6 +488,14 @@ class Companion:
             )
             return
         t0 = self.clock.monotonic()
+        start = self.current_local_xy
+        mode = get_explore_mode(ann.explore)
+        if budget is not None:
+            try:
+                budget.check_start(mode.name)
+            except SlotExpired as exc:
+                self._held_late(ann, exc, start, budget)
+                return
         try:
             lab = label(obs, ann, cfg.uav, cfg.formation, **self._identify_kw)
         except Ambiguous as exc:
@@ -454,8 +514,6 @@ class Companion:
             self.log.error("round_failed", round=ann.round, error=str(exc))
             self._report_round(ann, "held_error", detail=str(exc)[:500])
             return
-        start = self.current_local_xy
-        mode = get_explore_mode(ann.explore)
         rnd = LiveRound(
             uav=cfg.uav,
             round=ann.round,
@@ -463,19 +521,24 @@ class Companion:
             start_local_xy=start,
             labelled=lab,
             formation=cfg.formation,
-            search=cfg.search,
+            search=self.search,
         )
-        io = _DaemonRoundIO(self, ann, lab)
+        io = _DaemonRoundIO(self, ann, lab, budget)
         probes = 0
         try:
             outcome = mode.live_round(rnd, io)
             target, probes = outcome.target_local_xy, outcome.probes
             check_target(target, self.down_m, cfg.max_offset_m)
+            if budget is not None:
+                budget.check_move(target)
+        except SlotExpired as exc:
+            self._held_late(ann, exc, start, budget, probes=io.probes, lab=lab, est=io.estimate)
+            return
         except RefusedTarget as exc:
             self.counters["refused_targets"] += 1
             self.last_error = str(exc)[:500]
             self.log.error("target_refused", round=ann.round, target=exc.target, why=exc.why)
-            self._hold(start)
+            self._hold(start, budget)
             self._report_round(
                 ann,
                 "held_refused",
@@ -492,7 +555,7 @@ class Companion:
             self.counters["rounds_failed"] += 1
             self.last_error = f"{type(exc).__name__}: {exc}"[:500]
             self.log.error("round_failed", round=ann.round, error=str(exc))
-            self._hold(start)
+            self._hold(start, budget)
             self._report_round(
                 ann,
                 "held_error",
@@ -509,6 +572,7 @@ class Companion:
         self.log.info(
             "target_sent", round=ann.round, target_ned=sent, probes=probes, elapsed_ms=elapsed_ms
         )
+        detail = None if budget is None else budget.finish(mode.name, sent)
         self._report_round(
             ann,
             "done",
@@ -516,15 +580,52 @@ class Companion:
             identification=lab.identification,
             position_estimate_xy=est.position_xy,
             error_estimate_m=est.error_m,
+            detail=detail,
         )
 
-    def _hold(self, local_xy: tuple[float, float]) -> None:
-        """Go back to (or stay at) the round's start point, if it passes the gate."""
+    def _held_late(
+        self,
+        ann: RoundAnnouncement,
+        exc: SlotExpired,
+        start: tuple[float, float],
+        budget: SlotBudget,
+        *,
+        probes: int = 0,
+        lab: Labelled | None = None,
+        est: Estimate = NO_ESTIMATE,
+    ) -> None:
+        """Too little of the slot left: back to (or stay at) the start point, report
+        ``held_late``. Never a half move: the round's target is not sent."""
+        self.counters["rounds_late"] = self.counters.get("rounds_late", 0) + 1
+        self.log.warning(
+            "round_held_late",
+            round=ann.round,
+            what=exc.what,
+            needed_s=round(exc.needed_s, 4),
+            left_s=round(exc.left_s, 4),
+            probes=probes,
+        )
+        self._hold(start, budget)
+        self._report_round(
+            ann,
+            "held_late",
+            detail=str(exc)[:500],
+            probes=probes,
+            identification=None if lab is None else lab.identification,
+            position_estimate_xy=est.position_xy,
+            error_estimate_m=est.error_m,
+        )
+
+    def _hold(self, local_xy: tuple[float, float], budget: SlotBudget | None = None) -> None:
+        """Go back to (or stay at) the round's start point, if it passes the gate; in a silent
+        mission (``budget``) wait until the vehicle is seen there."""
         if self.fc.current_target is None or self.down_m is None:
             return
         with contextlib.suppress(RefusedTarget, ValueError):
             check_target(local_xy, self.down_m, self.cfg.max_offset_m)
-            self.fc.send_target(local_xy, self.down_m)
+            sent = self.fc.send_target(local_xy, self.down_m)
+            if budget is not None:
+                budget.settle(sent)
 
 
 class _DaemonRoundIO:
@@ -532,12 +633,24 @@ class _DaemonRoundIO:
     target gate, goes to the vehicle over MAVLink, then a probe is asked over Zenoh and its reply
     matched to the round's labels by track."""
 
-    def __init__(self, companion: Companion, ann: RoundAnnouncement, lab: Labelled) -> None:
+    def __init__(
+        self,
+        companion: Companion,
+        ann: RoundAnnouncement,
+        lab: Labelled,
+        budget: SlotBudget | None = None,
+    ) -> None:
         self._c = companion
         self._ann = ann
         self._lab = lab
+        self._budget = budget
         self._seq = 0
         self.estimate: Estimate = NO_ESTIMATE  # the last one reported by progress()
+
+    @property
+    def probes(self) -> int:
+        """Probes asked so far this round."""
+        return self._seq
 
     def measure_at(self, candidates_local_xy: np.ndarray) -> np.ndarray:
         c = self._c
@@ -554,6 +667,8 @@ class _DaemonRoundIO:
                 raise ProbeFailed("vehicle left armed GUIDED during the probes")
             local = (float(cand[m, 0]), float(cand[m, 1]))
             check_target(local, down, cfg.max_offset_m)
+            if self._budget is not None:
+                self._budget.check_probe(local)  # SlotExpired: no time left for this probe
             sent = c.fc.send_target(local, down)
             self._seq += 1
             seq = self._seq

@@ -6,6 +6,16 @@
                                      reply BearingObservation measured where vehicle k now is
 * ``emcon/<run>/uav/<k>/status``     CompanionStatus (companion k publishes)
 * ``emcon/<run>/alive/uav/<k>``      liveliness token of companion k
+* ``emcon/<run>/mission``            MissionBrief, the one pre-mission message of a silent mission
+
+Silent missions (``--timing slotted``) use only drone k's *onboard bus*,
+``emcon/<run>/uav/<k>/onboard/**``: the keys a companion computer reaches over its own vehicle's
+wiring (sensor, status probe), never the radio. Everything outside an onboard prefix is the
+radio (docs/protocol.md, "Timings"):
+
+* ``emcon/<run>/uav/<k>/onboard/bearings``  BearingObservation from drone k's own sensor
+* ``emcon/<run>/uav/<k>/onboard/probe``     queryable of drone k's own sensor (probe mode)
+* ``emcon/<run>/uav/<k>/onboard/status``    CompanionStatus, tapped only by the simulator
 """
 
 from __future__ import annotations
@@ -72,6 +82,60 @@ def status_selector(run: str) -> str:
 
 def bearings_selector(run: str) -> str:
     return f"{run_prefix(run)}/uav/*/bearings"
+
+
+def mission_key(run: str) -> str:
+    """``emcon/<run>/mission``: the pre-mission :class:`~protocol.messages.MissionBrief`."""
+    return f"{run_prefix(run)}/mission"
+
+
+ONBOARD = "onboard"
+
+
+def onboard_prefix(run: str, k: int) -> str:
+    """``emcon/<run>/uav/<k>/onboard``: drone k's onboard bus (never the radio)."""
+    return f"{run_prefix(run)}/uav/{check_uav(k)}/{ONBOARD}"
+
+
+def onboard_bearings_key(run: str, k: int) -> str:
+    return f"{onboard_prefix(run, k)}/bearings"
+
+
+def onboard_probe_key(run: str, k: int) -> str:
+    return f"{onboard_prefix(run, k)}/probe"
+
+
+def onboard_status_key(run: str, k: int) -> str:
+    return f"{onboard_prefix(run, k)}/status"
+
+
+def onboard_status_selector(run: str) -> str:
+    """Selector matching every drone's onboard status of a run (the simulator's tap)."""
+    return f"{run_prefix(run)}/uav/*/{ONBOARD}/status"
+
+
+def onboard_selector(run: str, k: int | None = None) -> str:
+    """Every key of drone ``k``'s onboard bus (every drone's when ``k`` is None)."""
+    if k is None:
+        return f"{run_prefix(run)}/uav/*/{ONBOARD}/**"
+    return f"{onboard_prefix(run, k)}/**"
+
+
+def onboard_uav(key: str, run: str) -> int | None:
+    """The drone whose onboard bus ``key`` belongs to (``emcon/<run>/uav/<k>/onboard/...``), or
+    None for a radio key (anything else, other runs included)."""
+    parts = str(key).split("/")
+    if (
+        len(parts) >= 6
+        and parts[0] == PREFIX
+        and parts[1] == run
+        and parts[2] == "uav"
+        and parts[3].isdigit()
+        and parts[4] == ONBOARD
+    ):
+        k = int(parts[3])
+        return k if k <= MAX_UAV_ID and str(k) == parts[3] else None
+    return None
 
 
 def uav_from_key(key: str) -> int | None:

@@ -57,10 +57,15 @@ STATES = (
     "held_error",
     "emitting",
     "stopped",
+    "held_late",
 )
 ROUND_REPORT_STATES = frozenset(
-    {"done", "held_ambiguous", "held_refused", "held_error", "emitting"}
+    {"done", "held_ambiguous", "held_refused", "held_error", "emitting", "held_late"}
 )
+# A silent mission's schedule: at most this many slots (a brief of 4096 four-emitter slots is
+# about 45 KiB, over the payload limit anyway; 1024 fit).
+MAX_SLOTS = 4096
+MAX_SLOT_S = 3600.0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -394,11 +399,96 @@ class CompanionStatus:
         return self.state in ROUND_REPORT_STATES
 
 
-Message = RoundAnnouncement | BearingObservation | ProbeRequest | CompanionStatus
+@dataclass(frozen=True)
+class MissionBrief:
+    """A silent mission (``--timing slotted``), given to every companion once before the silence:
+    the run, the explore mode, the schedule (emitters of each slot, FY00 and FY01 included), the
+    formation (``radius_m``, ``n_circle``), the ADNS search parameters the planner simulated
+    (``grid_w``, ``grid_h``, ``step0_m``, ``n_inter``, ``eta_inter``, ``eta_outer``) and the slot
+    clock: slot r lasts ``[t0_unix_s + r * slot_s, t0_unix_s + (r + 1) * slot_s)`` (unix seconds);
+    every move must be settled ``guard_s`` before its slot ends (the clock error the schedule
+    tolerates). The receivers of slot r are the drones that do not emit in it.
+
+    Sent as the one pre-mission message on ``emcon/<run>/mission`` or read from a file
+    (``emcon-companion --mission FILE``, which also takes ``emcon-simhost plan --json`` output).
+    """
+
+    TYPE: ClassVar[str] = "MissionBrief"
+    run: str
+    explore: str
+    schedule: tuple[tuple[int, ...], ...]
+    radius_m: float
+    n_circle: int
+    grid_w: int
+    grid_h: int
+    step0_m: float
+    n_inter: int
+    eta_inter: float
+    eta_outer: float
+    t0_unix_s: float
+    slot_s: float
+    guard_s: float
+
+    def __post_init__(self) -> None:
+        try:
+            check_run(self.run)
+        except ValueError as exc:
+            raise ProtocolError("run", str(exc), self.run) from None
+        check_explore_name(self.explore)
+        sched = self.schedule
+        if isinstance(sched, str | bytes) or not isinstance(sched, tuple | list):
+            raise ProtocolError("schedule", "must be a list of emitter lists", sched)
+        if not 1 <= len(sched) <= MAX_SLOTS:
+            raise ProtocolError("schedule", f"must hold 1..{MAX_SLOTS} slots", len(sched))
+        rows = []
+        for r, row in enumerate(sched):
+            em = _ids(f"schedule[{r}]", row, min_len=2, max_len=MAX_BEARINGS)
+            if not set(REFERENCE_IDS) <= set(em):
+                raise ProtocolError(f"schedule[{r}]", "must include FY00 (0) and FY01 (1)", em)
+            rows.append(em)
+        object.__setattr__(self, "schedule", tuple(rows))
+        object.__setattr__(self, "radius_m", _float("radius_m", self.radius_m, 0.0, 1.0e5))
+        if self.radius_m <= 0.0:
+            raise ProtocolError("radius_m", "must be > 0", self.radius_m)
+        object.__setattr__(self, "n_circle", _int("n_circle", self.n_circle, 4, MAX_UAV_ID))
+        for name in ("grid_w", "grid_h", "n_inter"):
+            object.__setattr__(self, name, _int(name, getattr(self, name), 1, 10_000))
+        for name in ("step0_m", "eta_inter", "eta_outer"):
+            v = _float(name, getattr(self, name), 0.0, 1.0e4)
+            if v <= 0.0:
+                raise ProtocolError(name, "must be > 0", v)
+            object.__setattr__(self, name, v)
+        t0 = _float("t0_unix_s", self.t0_unix_s, 0.0, MAX_ABS_TIME_S)
+        object.__setattr__(self, "t0_unix_s", t0)
+        slot = _float("slot_s", self.slot_s, 0.0, MAX_SLOT_S)
+        if slot <= 0.0:
+            raise ProtocolError("slot_s", "must be > 0", slot)
+        object.__setattr__(self, "slot_s", slot)
+        guard = _float("guard_s", self.guard_s, 0.0, MAX_SLOT_S)
+        if not guard < slot / 2:
+            raise ProtocolError("guard_s", f"must be below half the slot ({slot / 2:g} s)", guard)
+        object.__setattr__(self, "guard_s", guard)
+        self.check_ids(self.n_circle + 1)
+
+    @property
+    def n_drones(self) -> int:
+        return self.n_circle + 1
+
+    def check_ids(self, n_drones: int) -> None:
+        for r, row in enumerate(self.schedule):
+            for i, k in enumerate(row):
+                if k >= n_drones:
+                    raise ProtocolError(
+                        f"schedule[{r}][{i}]", f"not a drone of a {n_drones}-drone formation", k
+                    )
+
+
+Message = RoundAnnouncement | BearingObservation | ProbeRequest | CompanionStatus | MissionBrief
 MESSAGE_TYPES: dict[str, type] = {
-    t.TYPE: t for t in (RoundAnnouncement, BearingObservation, ProbeRequest, CompanionStatus)
+    t.TYPE: t
+    for t in (RoundAnnouncement, BearingObservation, ProbeRequest, CompanionStatus, MissionBrief)
 }
-M = TypeVar("M", RoundAnnouncement, BearingObservation, ProbeRequest, CompanionStatus)
+M = TypeVar("M", RoundAnnouncement, BearingObservation, ProbeRequest, CompanionStatus, MissionBrief)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -414,6 +504,8 @@ def to_obj(msg: Message) -> dict[str, Any]:
         v = getattr(msg, name)
         if name == "bearings":
             v = [{"track": b.track, "emitter": b.emitter, "bearing_rad": b.bearing_rad} for b in v]
+        elif name == "schedule":
+            v = [list(row) for row in v]
         elif isinstance(v, tuple):
             v = list(v)
         obj[name] = v
@@ -496,8 +588,33 @@ def _parse(payload: object) -> dict[str, Any]:
     return obj
 
 
-_FLOAT_FIELDS = {"t_s", "deadline_s", "error_estimate_m", "bearing_rad"}
-_INT_FIELDS = {"receiver", "round", "seq", "k_outer", "uav", "probes", "track", "hidden_emitters"}
+_FLOAT_FIELDS = {
+    "t_s",
+    "deadline_s",
+    "error_estimate_m",
+    "bearing_rad",
+    "radius_m",
+    "step0_m",
+    "eta_inter",
+    "eta_outer",
+    "t0_unix_s",
+    "slot_s",
+    "guard_s",
+}
+_INT_FIELDS = {
+    "receiver",
+    "round",
+    "seq",
+    "k_outer",
+    "uav",
+    "probes",
+    "track",
+    "hidden_emitters",
+    "n_circle",
+    "grid_w",
+    "grid_h",
+    "n_inter",
+}
 
 
 def _check_json_type(name: str, v: object, expect: str) -> None:
@@ -605,6 +722,14 @@ def from_obj(obj: dict[str, Any], expected_type: type[M], *, n_drones: int | Non
         elif n in ("target_ned", "position_estimate_xy"):
             _check_number_list(n, v, "float")
             v = tuple(v)
+        elif n == "schedule":
+            if not isinstance(v, list):
+                raise ProtocolError(n, "must be a JSON array of arrays", v)
+            if len(v) > MAX_SLOTS:
+                raise ProtocolError(n, f"must hold 1..{MAX_SLOTS} slots", len(v))
+            for r, row in enumerate(v):
+                _check_number_list(f"schedule[{r}]", row, "int")
+            v = tuple(tuple(row) for row in v)
         elif n == "bearings":
             if not isinstance(v, list):
                 raise ProtocolError(n, "must be a JSON array", v)

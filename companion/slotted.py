@@ -1,0 +1,370 @@
+"""The silent runner: a companion that runs a whole mission on its own clock
+(``emcon-companion --timing slotted``).
+
+Before the silence the companion gets the mission once (a :class:`~protocol.messages.MissionBrief`
+from ``--mission FILE`` or the one pre-mission message on ``emcon/<run>/mission``). From then on
+nothing leaves the drone: it reads only its own sensor (``uav/<k>/onboard/bearings`` and, in probe
+mode, ``uav/<k>/onboard/probe``) and writes its status to its log and to
+``uav/<k>/onboard/status``, which only the simulator taps. Per slot r of its clock
+(:mod:`companion.slots`):
+
+* **emitter**: report ``emitting`` (locally) and hold;
+* **receiver**: take the first observation of slot r from its sensor, then run the daemon's own
+  round (:meth:`companion.daemon.Companion._run_round`: Perceive, the explore mode, the target
+  gate, the send) with a :class:`SlotBudget`, which holds the round (``held_late``, never a half
+  move) when too little of the slot is left for the round's work, a probe or the move, and waits
+  until the vehicle is seen settled before the report. No observation by the slot's deadline:
+  ``held_late``.
+
+A companion that starts late, or stalls, takes up the slot its clock says is current; the slots
+that passed without it are logged (``slot_missed``) and counted (``slots_missed``). Observations
+of an earlier slot, or of one already acted on (the sensor repeats them during the slot), are
+counted ``observations_unused`` and dropped.
+
+Runs on the daemon's one worker thread (it replaces :meth:`Companion._loop`) and calls
+``_tick`` every iteration exactly as the announced loop does.
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+from typing import TYPE_CHECKING, Any
+
+from companion.bus import Inbound
+from companion.explore import UnknownExploreMode, get_explore_mode
+from companion.slots import (
+    SlotMission,
+    check_time,
+    missed_slots,
+    work_estimate_s,
+)
+from protocol.errors import ProtocolError
+from protocol.messages import BearingObservation, MissionBrief, RoundAnnouncement, decode
+
+if TYPE_CHECKING:
+    from companion.daemon import Companion
+
+SETTLE_TOL_M = 0.01  # seen settled: within 1 cm of the target ...
+SETTLE_SPEED_MPS = 0.05  # ... and slower than 5 cm/s
+PROBE_HISTORY = 20  # probe durations the per-probe estimate looks back on
+
+
+class SlotBudget:
+    """The deadline of one receiver's round in slot ``slot`` (the daemon's hooks, see
+    :meth:`companion.daemon.Companion._run_round`). Times are the companion's wall clock."""
+
+    def __init__(self, runner: SlottedRunner, slot: int, deadline_s: float) -> None:
+        self._r = runner
+        self._c = runner.c
+        self.slot = slot
+        self.deadline_s = deadline_s
+        self._t_start = self._c.clock.monotonic()
+        self._last_probe_s: float | None = None
+        self._start_xy = self._c.current_local_xy
+
+    def left_s(self) -> float:
+        return self.deadline_s - self._c.clock.wall()
+
+    def _check(self, what: str, needed_s: float) -> None:
+        check_time(self.slot, what, self._c.clock.wall(), self.deadline_s, needed_s)
+
+    def _vehicle_xy(self) -> tuple[float, float] | None:
+        pos = self._c.fc.position_local()
+        if pos is not None:
+            return pos[0]
+        return self._c.current_local_xy
+
+    def check_start(self, mode: str) -> None:
+        """May the round's work start? It needs what this mode's last rounds took (median) plus
+        seeing a move settled."""
+        needed = work_estimate_s(self._r.work_s.get(mode, ())) + self._c.cfg.move_model.move_s(0)
+        self._check(f"a {mode} round (typically {needed:.3f} s)", needed)
+
+    def check_probe(self, candidate_local_xy: tuple[float, float]) -> None:
+        """May one more probe start? It needs the slowest of the recent probes, the flight there
+        and, should the round then be held, the flight back to the start point."""
+        now = self._c.clock.monotonic()
+        if self._last_probe_s is not None:
+            self._r.probe_s.append(now - self._last_probe_s)
+            del self._r.probe_s[:-PROBE_HISTORY]
+        self._last_probe_s = now
+        model = self._c.cfg.move_model
+        here = self._vehicle_xy() or candidate_local_xy
+        back = self._start_xy or candidate_local_xy
+        needed = (
+            max(self._r.probe_s, default=0.0)
+            + model.margin * model.flight_s(_dist(here, candidate_local_xy))
+            + model.move_s(_dist(candidate_local_xy, back))
+        )
+        self._check("a probe and the way back", needed)
+
+    def check_move(self, target_local_xy: tuple[float, float]) -> None:
+        """May the round's move start? Flight time from where the vehicle is, plus settling."""
+        here = self._vehicle_xy() or target_local_xy
+        d = _dist(here, target_local_xy)
+        self._check(f"a move of {d:.3f} m", self._c.cfg.move_model.move_s(d))
+
+    def settle(self, target_ned: tuple[float, float, float]) -> float | None:
+        """Wait (until the deadline) until LOCAL_POSITION_NED shows the vehicle at ``target_ned``
+        and at rest; seconds it took, or None when not seen settled in time."""
+        t = self._c.clock.monotonic()
+
+        def settled(st: Any) -> bool:
+            p, v = st.position_ned, st.velocity_ned
+            if p is None:
+                return False
+            if math.dist(p, target_ned) > SETTLE_TOL_M:
+                return False
+            return v is None or math.hypot(*v) <= SETTLE_SPEED_MPS
+
+        try:
+            self._c.fc.link.wait_state(settled, max(self.left_s(), 0.0))
+        except TimeoutError:
+            return None
+        return self._c.clock.monotonic() - t
+
+    def finish(self, mode: str, sent_ned: tuple[float, float, float]) -> str:
+        """After the send: record the round's work time, wait for the move to settle; the
+        ``done`` report's detail."""
+        work = self._c.clock.monotonic() - self._t_start
+        hist = self._r.work_s.setdefault(mode, [])
+        hist.append(work)
+        del hist[:-20]
+        settle_s = self.settle(sent_ned)
+        left = self.left_s()
+        c = self._c
+        c.log.info(
+            "slot_work",
+            round=self.slot,
+            work_s=round(work, 4),
+            settle_s=None if settle_s is None else round(settle_s, 4),
+            left_s=round(left, 4),
+        )
+        if settle_s is None:
+            c.counters["moves_unsettled"] = c.counters.get("moves_unsettled", 0) + 1
+            c.log.error("move_unsettled", round=self.slot, target_ned=sent_ned)
+            return f"slot {self.slot}: move not seen settled by the deadline"
+        return (
+            f"slot {self.slot}: work {work:.3f} s, settled {settle_s:.3f} s later, "
+            f"{left:.3f} s before the deadline"
+        )
+
+
+def _dist(a: tuple[float, float], b: tuple[float, float]) -> float:
+    return math.hypot(a[0] - b[0], a[1] - b[1])
+
+
+class SlottedRunner:
+    """The silent mission loop of one companion (see the module docstring)."""
+
+    def __init__(self, companion: Companion) -> None:
+        self.c = companion
+        self.mission: SlotMission | None = None
+        self.slot: int | None = None  # the slot taken up last (n_slots once the mission is over)
+        self.reported: set[int] = set()
+        self.missed: list[int] = []
+        self.work_s: dict[str, list[float]] = {}
+        self.probe_s: list[float] = []
+        self._complete = False
+        if companion.cfg.mission is not None:
+            self._adopt(companion.cfg.mission, "file")
+
+    # ------------------------------------------------------------------ the loop
+    def loop(self) -> None:
+        from companion.daemon import _Stop
+
+        c = self.c
+        while not c.stopping:
+            try:
+                item: Inbound | None = c.bus.inbox.get(timeout=self._wait_s())
+            except queue.Empty:
+                item = None
+            try:
+                c._tick()
+                if item is not None:
+                    self._handle(item)
+                self._on_clock()
+            except _Stop:
+                break
+            except Exception as exc:  # never let one sample kill the daemon
+                c.counters["rounds_failed"] += 1
+                c.last_error = f"internal: {type(exc).__name__}: {exc}"[:500]
+                c.log.error("internal_error", error=repr(exc))
+
+    def _wait_s(self) -> float:
+        """Sleep until the next slot boundary or deadline, at most 50 ms."""
+        m = self.mission
+        if m is None:
+            return 0.05
+        now = self.c.clock.wall()
+        t = m.timing
+        r = t.slot_at(now)
+        events = [t.start_s(r + 1) - now]
+        if 0 <= r < m.n_slots and r not in self.reported:
+            events.append(t.deadline_s(r) - now)
+        ahead = [e for e in events if e > 0]
+        return min(0.05, max(0.001, min(ahead))) if ahead else 0.001
+
+    # ------------------------------------------------------------------ inputs
+    def _handle(self, item: Inbound) -> None:
+        c = self.c
+        n = c.cfg.formation.n_drones
+        if item.kind == "mission":
+            try:
+                brief = decode(item.payload, MissionBrief)
+            except ProtocolError as exc:
+                c._reject("malformed", str(exc), key=item.key, field=exc.field)
+                return
+            if self.mission is not None:
+                c._reject("duplicate", "mission brief received again", key=item.key)
+                return
+            self._adopt(brief, "message")
+        elif item.kind == "bearings":
+            try:
+                obs = decode(item.payload, BearingObservation, n_drones=n)
+            except ProtocolError as exc:
+                c._reject("malformed", str(exc), key=item.key, field=exc.field)
+                return
+            self._on_observation(obs)
+        else:
+            c._reject("foreign", f"{item.kind} sample in a silent mission", key=item.key)
+
+    def _adopt(self, brief: MissionBrief, source: str) -> None:
+        c = self.c
+        cfg = c.cfg
+        if brief.run != cfg.run:
+            c._reject("foreign", f"mission brief for run {brief.run!r}, not {cfg.run!r}")
+            return
+        try:
+            mission = SlotMission.from_brief(brief)
+            get_explore_mode(mission.explore)
+        except (UnknownExploreMode, ValueError) as exc:
+            c._reject("malformed", f"mission brief: {exc}")
+            return
+        if mission.formation != cfg.formation:
+            c._reject(
+                "malformed",
+                f"mission formation {mission.formation} differs from this companion's "
+                f"{cfg.formation} (--formation-radius-m / --n-circle)",
+            )
+            return
+        self.mission = mission
+        c.search = mission.search
+        c.counters["mission_slots"] = mission.n_slots
+        c.bus.stop_brief()
+        t = mission.timing
+        c.log.info(
+            "mission",
+            source=source,
+            explore=mission.explore,
+            slots=mission.n_slots,
+            t0_unix_s=t.t0_unix_s,
+            slot_s=t.slot_s,
+            guard_s=t.guard_s,
+            clock_offset_s=getattr(c.clock, "offset_s", 0.0),
+        )
+        if c._worker is not None:  # from a message (the file's mission is adopted before start)
+            c._publish(detail=f"mission of {mission.n_slots} slots received ({source})")
+
+    def _on_observation(self, obs: BearingObservation) -> None:
+        c = self.c
+        m = self.mission
+        cur = self.slot
+        if obs.receiver != c.cfg.uav:
+            c._reject("foreign", f"observation for uav {obs.receiver}, not {c.cfg.uav}")
+            return
+        early = c.book.early
+        if (
+            m is None
+            or cur is None
+            or obs.round < cur
+            or obs.round >= m.n_slots
+            or (obs.round == cur and cur in self.reported)
+            or (obs.round > cur and early is not None and early.round >= obs.round)
+        ):
+            # before the mission, an older slot, one already acted on, one already kept: the
+            # sensor repeats every observation during its slot
+            c.counters["observations_unused"] = c.counters.get("observations_unused", 0) + 1
+            return
+        v = c.book.on_observation(obs)
+        if not v.accept:
+            c._reject(v.counter or "malformed", v.reason, round=obs.round, seq=obs.seq)
+            return
+        self._act(obs)
+
+    # ------------------------------------------------------------------ the clock
+    def _on_clock(self) -> None:
+        c = self.c
+        m = self.mission
+        if m is None:
+            return
+        now = c.clock.wall()
+        r = min(m.timing.slot_at(now), m.n_slots)
+        if r < 0:
+            return
+        cur = self.slot
+        if cur is None or r > cur:
+            gone = list(missed_slots(cur, r, m.n_slots))
+            if cur is not None and cur < m.n_slots and cur not in self.reported:
+                gone.insert(0, cur)  # taken up, but passed (stalled) before its report
+            if gone:
+                self.missed.extend(gone)
+                c.counters["slots_missed"] = c.counters.get("slots_missed", 0) + len(gone)
+                c.log.warning("slot_missed", slots=gone, now_slot=r, missed_total=len(self.missed))
+            if r >= m.n_slots:
+                self.slot = r
+                self._mission_complete()
+                return
+            self._begin_slot(r)
+            return
+        if r in self.reported or r >= m.n_slots:
+            return
+        if now >= m.timing.deadline_s(r):
+            ann = c.book.current
+            assert ann is not None and ann.round == r
+            c.counters["rounds_late"] = c.counters.get("rounds_late", 0) + 1
+            why = "no observation" if c._ready else f"vehicle not ready ({c._ready_state[1]})"
+            c.log.warning("round_held_late", round=r, what=why, needed_s=None)
+            c._report_round(ann, "held_late", detail=f"slot {r}: {why} by its deadline")
+            self.reported.add(r)
+
+    def _begin_slot(self, r: int) -> None:
+        c = self.c
+        m = self.mission
+        assert m is not None
+        self.slot = r
+        ann: RoundAnnouncement = m.announcement(r)
+        v = c.book.on_announcement(ann)
+        if not v.accept:  # cannot happen: slots only go forward
+            c.log.error("slot_refused", round=r, reason=v.reason)
+            return
+        c._on_announcement(ann)  # role, status; an emitter reports "emitting" here
+        if c.status.round == r and c.status.is_round_report:
+            self.reported.add(r)
+            return
+        early = c.book.take_early()
+        if early is not None:
+            self._on_observation(early)
+
+    def _act(self, obs: BearingObservation) -> None:
+        c = self.c
+        m = self.mission
+        assert m is not None and c.book.current is not None
+        r = obs.round
+        c._run_round(c.book.current, obs, SlotBudget(self, r, m.timing.deadline_s(r)))
+        if c.status.round == r and c.status.is_round_report:
+            self.reported.add(r)
+
+    def _mission_complete(self) -> None:
+        if self._complete:
+            return
+        self._complete = True
+        c = self.c
+        c.log.info(
+            "mission_complete",
+            slots_missed=self.missed,
+            reported=len(self.reported),
+            counters=c._all_counters(),
+        )
+        c._publish(detail=f"mission complete; slots missed: {self.missed or 'none'}")
