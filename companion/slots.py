@@ -36,6 +36,9 @@ DEFAULT_GUARD_S = 0.25
 DEFAULT_SETTLE_S = 0.15
 """Time to *see* a move settled: one LOCAL_POSITION_NED period (10 Hz) plus the link's latency."""
 
+MAX_CLOCK_OFFSET_S = 0.2
+"""The clock error silent missions are specified for (each companion within ±0.2 s)."""
+
 WORK_HISTORY = 5  # rounds of one explore mode the work estimate looks back on
 
 
@@ -270,6 +273,19 @@ class MoveModel:
     def move_s(self, distance_m: float) -> float:
         """Seconds from sending a target ``distance_m`` away to seeing the vehicle settled."""
         return self.margin * self.flight_s(distance_m) + self.settle_s
+
+
+def slot_minimum_s(
+    work_s: float,
+    move_s: float,
+    guard_s: float = DEFAULT_GUARD_S,
+    max_offset_s: float = MAX_CLOCK_OFFSET_S,
+) -> float:
+    """The shortest slot in which a round of ``work_s`` and a move of ``move_s`` (flight and
+    settling) fit with every clock up to ``max_offset_s`` off: the slot less the guard and the
+    worst offset (:meth:`SlotTiming.work_window_s`) must hold both. Rounded up to 50 ms."""
+    need = guard_s + abs(max_offset_s) + work_s + move_s
+    return math.ceil(need * 20 - 1e-9) / 20
 
 
 def check_time(slot: int, what: str, now_s: float, deadline_s: float, needed_s: float) -> None:

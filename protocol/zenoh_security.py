@@ -13,6 +13,13 @@ Who may do what (default deny, enforced by the router, i.e. the node that opens
   serve every probe queryable, subscribe to anything of the run, watch and query the liveliness
   tokens of the run.
 
+In a silent mission (``timing="slotted"``, docs/protocol.md "Timings") a companion may publish
+nothing but its onboard status (``emcon/<run>/uav/<k>/onboard/status``) and query nothing but its
+own sensor (``emcon/<run>/uav/<k>/onboard/probe``); it subscribes to its sensor's bearings and
+to the one pre-mission brief (``emcon/<run>/mission``); no liveliness token, no round, no radio
+status. The simhost publishes the brief and every onboard bearings key and serves every onboard
+probe.
+
 Facts measured with eclipse-zenoh 1.10.2 that shape the rules (docs/security.md):
 
 - Egress *declarations* are filtered by inclusion: a subscriber the simhost declares on
@@ -155,11 +162,22 @@ def _rule(rule_id: str, flow: str, messages: Sequence[str], key_exprs: Sequence[
     }
 
 
-def companion_rules(run: str, k: int) -> list[dict[str, Any]]:
+TIMINGS = ("announced", "slotted")
+
+
+def _check_timing(timing: str) -> str:
+    if timing not in TIMINGS:
+        raise InvalidSecuritySetting("timing", timing, f"use one of {TIMINGS}")
+    return timing
+
+
+def companion_rules(run: str, k: int, timing: str = "announced") -> list[dict[str, Any]]:
     """ACL rules of companion ``k`` (ids ``uav<k>-...``)."""
     user = companion_user(k)
     run_prefix(run)
     everything = f"{run_prefix(run)}/**"
+    if _check_timing(timing) == "slotted":
+        return _silent_companion_rules(run, k, user, everything)
     return [
         _rule(f"{user}-publish-status", "ingress", ["put"], [keys.status_key(run, k)]),
         _rule(f"{user}-alive-token", "ingress", ["liveliness_token"], [keys.alive_key(run, k)]),
@@ -184,11 +202,60 @@ def companion_rules(run: str, k: int) -> list[dict[str, Any]]:
     ]
 
 
-def simhost_rules(run: str) -> list[dict[str, Any]]:
+def _silent_companion_rules(run: str, k: int, user: str, everything: str) -> list[dict[str, Any]]:
+    """A silent companion: onboard status out, onboard probes, its sensor and the brief in."""
+    return [
+        _rule(f"{user}-publish-status", "ingress", ["put"], [keys.onboard_status_key(run, k)]),
+        _rule(
+            f"{user}-subscribe",
+            "ingress",
+            ["declare_subscriber"],
+            [keys.onboard_bearings_key(run, k), keys.mission_key(run)],
+        ),
+        _rule(
+            f"{user}-receive",
+            "egress",
+            ["put"],
+            [keys.onboard_bearings_key(run, k), keys.mission_key(run)],
+        ),
+        _rule(f"{user}-query-probe", "ingress", ["query"], [keys.onboard_probe_key(run, k)]),
+        _rule(f"{user}-probe-reply", "egress", ["reply"], [keys.onboard_probe_key(run, k)]),
+        _rule(
+            f"{user}-see-declarations",
+            "egress",
+            ["declare_subscriber", "declare_queryable"],
+            [everything],
+        ),
+    ]
+
+
+def simhost_rules(run: str, timing: str = "announced") -> list[dict[str, Any]]:
     """ACL rules of the simhost client (conductor + sensor), ids ``simhost-...``."""
     everything = f"{run_prefix(run)}/**"
     probes = f"{run_prefix(run)}/uav/*/probe"
     alive = f"{run_prefix(run)}/alive/**"
+    if _check_timing(timing) == "slotted":
+        onboard_probes = f"{run_prefix(run)}/uav/*/{keys.ONBOARD}/probe"
+        return [
+            _rule(
+                "simhost-publish",
+                "ingress",
+                ["put"],
+                [keys.mission_key(run), f"{run_prefix(run)}/uav/*/{keys.ONBOARD}/bearings"],
+            ),
+            _rule("simhost-subscribe", "ingress", ["declare_subscriber"], [everything]),
+            _rule("simhost-receive", "egress", ["put"], [everything]),
+            _rule(
+                "simhost-serve-probe", "ingress", ["declare_queryable", "reply"], [onboard_probes]
+            ),
+            _rule("simhost-probe-query", "egress", ["query"], [onboard_probes]),
+            _rule(
+                "simhost-see-declarations",
+                "egress",
+                ["declare_subscriber", "declare_queryable"],
+                [everything],
+            ),
+        ]
     return [
         _rule(
             "simhost-publish",
@@ -224,7 +291,11 @@ def _subject(user: str, cert_cn: bool) -> dict[str, Any]:
 
 
 def access_control(
-    run: str, uav_ids: Iterable[int], *, require_cert_cn: bool = False
+    run: str,
+    uav_ids: Iterable[int],
+    *,
+    require_cert_cn: bool = False,
+    timing: str = "announced",
 ) -> dict[str, Any]:
     """The ``access_control`` block: default deny, one subject and policy per user.
 
@@ -232,7 +303,7 @@ def access_control(
     CN equals the user name *and* whose usrpwd user is that name.
     """
     ids = _check_ids(uav_ids)
-    rules = simhost_rules(run)
+    rules = simhost_rules(run, timing)
     subjects: list[dict[str, Any]] = [_subject(SIMHOST_USER, require_cert_cn)]
     policies: list[dict[str, Any]] = [
         {
@@ -243,7 +314,7 @@ def access_control(
     ]
     for k in ids:
         user = companion_user(k)
-        own = companion_rules(run, k)
+        own = companion_rules(run, k, timing)
         rules += own
         subjects.append(_subject(user, require_cert_cn))
         policies.append(
@@ -329,8 +400,10 @@ def router_config(
     listen_endpoints: Sequence[str],
     tls: TlsFiles | None = None,
     mtls: bool = False,
+    timing: str = "announced",
 ) -> dict[str, Any]:
-    """Router config: listens, requires usrpwd, default-deny ACL for ``run``.
+    """Router config: listens, requires usrpwd, default-deny ACL for ``run`` (``timing``: the
+    announced or the silent mission's rules).
 
     With ``tls`` every listen endpoint must be ``tls/...`` and ``transport/link/protocols`` is
     restricted to ``["tls"]``; ``mtls`` also requires client certificates and binds each ACL
@@ -350,7 +423,9 @@ def router_config(
         "listen": {"endpoints": endpoints},
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}, "delay": 0},
         "transport": transport,
-        "access_control": access_control(run, uav_ids, require_cert_cn=mtls and tls is not None),
+        "access_control": access_control(
+            run, uav_ids, require_cert_cn=mtls and tls is not None, timing=timing
+        ),
     }
 
 
@@ -405,6 +480,7 @@ def secure_mission_configs(
     tls_ca: Path | None = None,
     router_tls: TlsFiles | None = None,
     client_tls: Mapping[str, TlsFiles] | None = None,
+    timing: str = "announced",
 ) -> SecureConfigs:
     """Write everything a secured mission needs into ``out_dir`` (created, files mode 0600).
 
@@ -439,6 +515,7 @@ def secure_mission_configs(
         listen_endpoints=[listen_endpoint],
         tls=router_tls,
         mtls=mtls,
+        timing=timing,
     )
     router_path = _write_private(out / "router.json5", to_json5(router))
     endpoint = _check_endpoint(connect_endpoint or listen_endpoint)

@@ -10,6 +10,11 @@
 * After each round it reads the true positions and compares them with the planner's predicted
   ones (the float32-transport simulation of the same schedule).
 
+In a silent mission (``timing="slotted"``) the conductor announces nothing and waits for no one:
+it prepares the vehicles, taps every companion's onboard status
+(``emcon/<run>/uav/*/onboard/status``) and :mod:`simhost.silent` runs the slot clock, calling
+the same round hooks (:meth:`Conductor.fire_round_start`, :meth:`Conductor.fire_round_end`).
+
 Hook points (fault injection, later extensions): :meth:`Conductor.add_announce_filter` puts an
 :data:`AnnounceFilter` between every round announcement and the round publisher;
 :meth:`Conductor.on_round_start` / :meth:`Conductor.on_round_end` register callbacks run before a
@@ -58,6 +63,7 @@ class ConductorError(RuntimeError):
 
 class ConductedVehicle(Protocol):
     drone_id: int
+    origin_xy: np.ndarray  # formation-frame position of the local NED origin (the start point)
 
     @property
     def position_xy(self) -> np.ndarray: ...
@@ -159,6 +165,11 @@ class RoundResult:
     published: list[int] = field(default_factory=list)
     absent: list[int] = field(default_factory=list)  # not alive at the start, no report
     resends: int = 0
+    # silent missions (simhost.silent): drones without a report of the slot, drones that ended
+    # the slot neither where it began nor at their reported target, the positions at its start
+    missed: list[int] = field(default_factory=list)
+    half_moved: list[int] = field(default_factory=list)
+    start_xy: np.ndarray | None = None
 
 
 RoundStartHook = Callable[[RoundPlan], None]
@@ -185,7 +196,11 @@ class Conductor:
         resend_after_s: float | None = None,
         events: EventLog | None = None,
         clock: Callable[[], float] = time.monotonic,
+        timing: str = "announced",
     ) -> None:
+        if timing not in ("announced", "slotted"):
+            raise ValueError(f"timing must be announced or slotted, got {timing!r}")
+        self.timing = timing
         self._session = session
         self.run_name = keys.check_run(run)
         self.sensor = sensor
@@ -200,6 +215,7 @@ class Conductor:
         self._clock = clock
         self._cond = threading.Condition()
         self._reports: dict[tuple[int, int], CompanionStatus] = {}
+        self.report_rx_s: dict[tuple[int, int], float] = {}  # unix time each report came in
         self.latest: dict[int, CompanionStatus] = {}
         self.alive: set[int] = set()
         self._restarted: set[int] = set()
@@ -225,6 +241,20 @@ class Conductor:
         """Call ``hook(plan, result)`` after each round's result is made."""
         self._round_end_hooks.append(hook)
 
+    def fire_round_start(self, plan: RoundPlan) -> None:
+        """Run the round-start hooks (the announced round and the silent slot clock)."""
+        for hook in self._round_start_hooks:
+            hook(plan)
+
+    def fire_round_end(self, plan: RoundPlan, result: RoundResult) -> None:
+        for hook in self._round_end_hooks:
+            hook(plan, result)
+
+    def reports_of(self, round_: int) -> dict[int, CompanionStatus]:
+        """Every companion's report of round (slot) ``round_`` received so far."""
+        with self._cond:
+            return {k: st for (r, k), st in self._reports.items() if r == round_}
+
     def _announce(self, payload: bytes) -> None:
         put: PutFn = self._round_pub.put
         for f in self._announce_filters:
@@ -234,12 +264,14 @@ class Conductor:
     # ---- zenoh side ------------------------------------------------------------------------
 
     def start(self) -> None:
-        self._round_pub = self._session.declare_publisher(
-            keys.round_key(self.run_name), encoding=zenoh.Encoding.APPLICATION_JSON
-        )
-        self._subs.append(
-            self._session.declare_subscriber(keys.status_selector(self.run_name), self._on_status)
-        )
+        if self.timing == "slotted":  # nothing to announce; the onboard status is tapped
+            status = keys.onboard_status_selector(self.run_name)
+        else:
+            self._round_pub = self._session.declare_publisher(
+                keys.round_key(self.run_name), encoding=zenoh.Encoding.APPLICATION_JSON
+            )
+            status = keys.status_selector(self.run_name)
+        self._subs.append(self._session.declare_subscriber(status, self._on_status))
         self._subs.append(
             self._session.liveliness().declare_subscriber(
                 keys.alive_selector(self.run_name), self._on_alive, history=True
@@ -260,8 +292,9 @@ class Conductor:
             if prev is None or st.seq >= prev.seq or st.uav in self._restarted:
                 self.latest[st.uav] = st
                 self._restarted.discard(st.uav)
-            if st.is_round_report and st.round >= 0:
-                self._reports.setdefault((st.round, st.uav), st)
+            if st.is_round_report and st.round >= 0 and (st.round, st.uav) not in self._reports:
+                self._reports[(st.round, st.uav)] = st
+                self.report_rx_s[(st.round, st.uav)] = time.time()
             self._cond.notify_all()
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
@@ -383,8 +416,9 @@ class Conductor:
         return np.stack([self.vehicles[k].position_xy for k in sorted(self.vehicles)])
 
     def run_round(self, plan: RoundPlan) -> RoundResult:
-        for start_hook in self._round_start_hooks:
-            start_hook(plan)
+        if self.timing != "announced":
+            raise ConductorError("a silent mission's rounds run on the slot clock (simhost.silent)")
+        self.fire_round_start(plan)
         t0 = self._clock()
         # With withheld emitter numbers the announcement names only the known emitters too, so
         # the receivers identify the others from their angles alone (paper section 4.2).
@@ -478,8 +512,7 @@ class Conductor:
             max_live_vs_planned_m=lvp,
             wall_s=result.wall_s,
         )
-        for end_hook in self._round_end_hooks:
-            end_hook(plan, result)
+        self.fire_round_end(plan, result)
         return result
 
     def close(self) -> None:

@@ -5,6 +5,7 @@ Examples::
     emcon-simhost mission                                  # Table 9, predict, GA-IADNS, defaults
     emcon-simhost mission --explore probe --out out/probe
     emcon-simhost mission --no-spawn --zenoh-listen tcp/0.0.0.0:7447   # companions elsewhere
+    emcon-simhost mission --timing slotted --slot-s 1.0    # silent: no announcements, no replies
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from simhost.mission import (
     NetworkConfig,
     PlanConfig,
     SensorConfig,
+    TimingConfig,
     run_mission,
 )
 
@@ -89,6 +91,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--generations", type=int, help="planner generations (GA)")
     p.add_argument("--population", type=int, help="planner population (GA)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    t = p.add_argument_group("silent missions (docs/simhost.md)")
+    t.add_argument(
+        "--timing",
+        choices=("announced", "slotted"),
+        default="announced",
+        help="announced: the conductor announces every round and waits for its reports "
+        "(default); slotted: the companions run the schedule on their own clocks, nothing is "
+        "sent during the mission",
+    )
+    t.add_argument(
+        "--slot-s",
+        type=float,
+        help="slotted: slot length D (default: the documented minimum for the plan)",
+    )
+    t.add_argument(
+        "--guard-s",
+        type=float,
+        default=0.25,
+        help="slotted: every move is settled this long before its slot ends [0.25]",
+    )
     f = p.add_argument_group("fault injection (docs/reliability.md)")
     f.add_argument(
         "--resend-after-s",
@@ -128,6 +150,7 @@ def config_from_args(args: argparse.Namespace) -> MissionConfig:
         conductor=ConductorConfig(
             round_timeout_s=args.round_timeout_s, resend_after_s=args.resend_after_s
         ),
+        timing=TimingConfig(mode=args.timing, slot_s=args.slot_s, guard_s=args.guard_s),
         faults=FaultsConfig(faults=faults.from_args(args), seed=args.seed),
         plan=PlanConfig(
             start=args.start,
@@ -170,9 +193,19 @@ def run(args: argparse.Namespace) -> int:
                 "final_max_error_m": s["final_max_error_m"],
                 "max_live_vs_planned_m": s["max_live_vs_planned_m"],
                 "late_reports": s["late_reports"],
+                **(
+                    {
+                        "missed_reports": s["missed_reports"],
+                        "half_moves": s["half_moves"],
+                        "radio_during_silence": s["radio_during_silence"],
+                    }
+                    if "missed_reports" in s
+                    else {}
+                ),
                 "wall_s": round(rep["timings"]["total_s"], 2),
             }
         ),
         flush=True,
     )
-    return 0 if rep.get("complete") and s["late_reports"] == 0 else 3
+    ok = s["late_reports"] == 0 and s.get("missed_reports", 0) == 0
+    return 0 if rep.get("complete") and ok else 3

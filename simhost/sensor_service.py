@@ -11,6 +11,11 @@
   listen this round, or a target the vehicle never reaches are answered with an error reply and
   counted.
 
+With ``onboard=True`` (silent missions) the same service is each drone's *own* sensor on its
+onboard bus: observations on ``emcon/<run>/uav/<k>/onboard/bearings`` and the probe queryable on
+``emcon/<run>/uav/<k>/onboard/probe`` (docs/protocol.md, "Timings"); the slot clock
+(:mod:`simhost.silent`) calls :meth:`begin_round` and :meth:`publish_round`.
+
 Hook point: :meth:`SensorService.add_publish_filter` puts a :data:`PublishFilter` between every
 round observation and its bearings publisher (fault injection: lose, duplicate, delay, replay).
 
@@ -88,9 +93,11 @@ class SensorService:
         probe_timeout_s: float = 2.0,
         clock: Callable[[], float] = time.monotonic,
         on_event: Callable[[str, dict[str, Any]], None] | None = None,
+        onboard: bool = False,
     ) -> None:
         self._session = session
         self._run = keys.check_run(run)
+        self.onboard = onboard
         self._vehicles = dict(vehicles)
         self.model = model
         self._probe_timeout_s = float(probe_timeout_s)
@@ -110,12 +117,14 @@ class SensorService:
     # ---- lifecycle -------------------------------------------------------------------------
 
     def start(self) -> None:
+        bearings_key = keys.onboard_bearings_key if self.onboard else keys.bearings_key
+        probe_key = keys.onboard_probe_key if self.onboard else keys.probe_key
         for k in sorted(self._vehicles):
             self._publishers[k] = self._session.declare_publisher(
-                keys.bearings_key(self._run, k), encoding=zenoh.Encoding.APPLICATION_JSON
+                bearings_key(self._run, k), encoding=zenoh.Encoding.APPLICATION_JSON
             )
             self._queryables.append(
-                self._session.declare_queryable(keys.probe_key(self._run, k), self._on_query(k))
+                self._session.declare_queryable(probe_key(self._run, k), self._on_query(k))
             )
 
     def close(self) -> None:

@@ -62,6 +62,7 @@ class PredictMode(ExploreMode):
 
     name = "predict"
     default_resend_after_s = 1.0  # a live predict round takes milliseconds
+    slot_work_s = 0.25  # measured: docs/simhost.md "Silent missions"
     # Every predict schedule ends at the float64 floor, so the planner scores the whole
     # trajectory (faster convergence scores higher).
     default_objective = "trajectory"

@@ -39,6 +39,7 @@ class ProbeMode(ExploreMode):
 
     name = "probe"
     default_resend_after_s = 5.0  # a live probe round takes seconds (605 probes)
+    slot_work_s = 3.0  # measured: docs/simhost.md "Silent missions"
     default_objective = "final"  # the paper's Eq. 29 on the final positions
     uses_search_step = True
 

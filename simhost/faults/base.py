@@ -12,7 +12,10 @@ A fault is one class (one module under :mod:`simhost.faults`) holding every form
   :meth:`Fault.after_round`, :meth:`Fault.close`;
 * what it leaves in ``report.json`` (:meth:`Fault.report`, :meth:`Fault.counters`, records
   through :meth:`FaultContext.record`);
-* the reliability campaign's checks of its rows (:attr:`Fault.rows`, :meth:`Fault.evaluate`).
+* the reliability campaign's checks of its rows (:attr:`Fault.rows`, :meth:`Fault.evaluate`);
+* which mission timings it works in (:attr:`Fault.timings`: announced rounds, silent slots) and
+  what it changes about the companions it spawns (:meth:`Fault.companion_args`,
+  :meth:`Fault.defers_spawn`).
 """
 
 from __future__ import annotations
@@ -50,6 +53,14 @@ class CompanionControl(Protocol):
         """Start companion ``k`` (again); the new pid."""
         ...
 
+    def pause(self, k: int) -> int | None:
+        """SIGSTOP companion ``k`` (a stall); its pid, or None if it was not running."""
+        ...
+
+    def resume(self, k: int) -> int | None:
+        """SIGCONT companion ``k``; its pid, or None if it was not running."""
+        ...
+
 
 @dataclass
 class FaultContext:
@@ -70,6 +81,7 @@ class FaultContext:
     router: RouterProcess | None = None  # the router child process (--restart-router)
     tlog: Any = None  # protocol.mavlink.TlogWriter
     ready_timeout_s: float = 30.0
+    timing: Any = None  # companion.slots.SlotTiming of a silent mission (None: announced rounds)
     records: list[dict[str, Any]] = field(default_factory=list)
     never_back: set[int] = field(default_factory=set)  # companions killed for good
 
@@ -111,6 +123,7 @@ class RowKind:
 
     title: str
     final_as_undisturbed: bool = True  # check the final error against the undisturbed plan
+    timing: str = "announced"  # the timing of the missions the row is checked on
 
 
 class Evidence(NamedTuple):
@@ -135,6 +148,7 @@ class Fault:
     plan_key: ClassVar[str]  # key of this fault in report.json ``faults.plan``
     rows: ClassVar[Mapping[str, RowKind]] = {}  # reliability rows it is checked by
     needs_router_process: ClassVar[bool] = False  # run the Zenoh router as a child process
+    timings: ClassVar[frozenset[str]] = frozenset({"announced"})  # mission timings it works in
 
     text: Any = ""  # the option value it was parsed from (set by from_value)
 
@@ -198,6 +212,14 @@ class Fault:
     def check(self, n_drones: int, n_rounds: int, cfg: MissionConfig) -> None:
         """Raise :class:`FaultSpecError` when the fault does not fit the mission."""
 
+    def companion_args(self, k: int) -> tuple[str, ...]:
+        """Extra command-line arguments for companion ``k`` (e.g. a clock offset)."""
+        return ()
+
+    def defers_spawn(self, k: int) -> bool:
+        """True when the fault starts companion ``k`` itself, later than the mission's start."""
+        return False
+
     def install(self, ctx: FaultContext) -> None:
         """Before the first round: reset state, put filters on hook points, open sessions."""
 
@@ -243,7 +265,19 @@ class FaultSet:
 
     def check(self, n_drones: int, n_rounds: int, cfg: MissionConfig) -> None:
         for f in self.faults:
+            if cfg.timing.mode not in f.timings:
+                raise FaultSpecError(
+                    f"{f.option} works with --timing {' or '.join(sorted(f.timings))}, "
+                    f"not {cfg.timing.mode}"
+                )
             f.check(n_drones, n_rounds, cfg)
+
+    def companion_args(self, k: int) -> tuple[str, ...]:
+        """Every fault's extra arguments for companion ``k``."""
+        return tuple(a for f in self.faults for a in f.companion_args(k))
+
+    def defers_spawn(self, k: int) -> bool:
+        return any(f.defers_spawn(k) for f in self.faults)
 
     def install(self, ctx: FaultContext) -> None:
         """Install every fault and hook the set onto ``ctx.conductor``'s round start and end

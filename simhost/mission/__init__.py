@@ -21,6 +21,7 @@ from simhost.mission.config import (
     NetworkConfig,
     PlanConfig,
     SensorConfig,
+    TimingConfig,
 )
 from simhost.mission.launcher import CompanionLauncher, companion_command
 from simhost.mission.lifecycle import Mission, run_mission, write_outputs
@@ -40,6 +41,7 @@ __all__ = [
     "NetworkConfig",
     "PlanConfig",
     "SensorConfig",
+    "TimingConfig",
     "companion_command",
     "load_schedule",
     "make_plan",

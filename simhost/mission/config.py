@@ -3,7 +3,8 @@
 :class:`MissionConfig` groups what ``emcon-simhost mission`` takes by the part that uses it:
 :class:`NetworkConfig` (Zenoh and MAVLink endpoints), :class:`SensorConfig` (the bearing model),
 :class:`CompanionsConfig` (the child processes), :class:`FleetConfig` (the simulated vehicles),
-:class:`ConductorConfig` (the round clock), :class:`FaultsConfig` (the parsed
+:class:`ConductorConfig` (the round clock), :class:`TimingConfig` (announced rounds or a
+silent mission on the companions' own clocks), :class:`FaultsConfig` (the parsed
 :class:`~simhost.faults.Fault` objects) and :class:`PlanConfig` (the schedule).
 :meth:`MissionConfig.to_dict` flattens it to the keys ``report.json``'s ``config`` and the
 ``mission_start`` event have always had.
@@ -99,6 +100,36 @@ class ConductorConfig:
     resend_after_s: float | None = None  # None: 1 s in predict mode, 5 s in probe mode
 
 
+TIMINGS = ("announced", "slotted")
+
+
+@dataclass(frozen=True)
+class TimingConfig:
+    """Who keeps the rounds: the conductor, announcing each one and waiting for its reports
+    (``announced``, the test harness), or every companion on its own clock (``slotted``, a silent
+    mission: the mission is briefed once, then nothing is sent; docs/simhost.md)."""
+
+    mode: str = "announced"
+    slot_s: float | None = None  # slotted: slot length D (None: the documented minimum)
+    guard_s: float = 0.25  # slotted: moves settled this long before a slot ends
+    lead_s: float = 1.5  # slotted: slot 0 starts this long after the brief is put
+    sense_period_s: float = 0.1  # slotted: a receiver's sensor repeats its observation this often
+
+    def __post_init__(self) -> None:
+        if self.mode not in TIMINGS:
+            raise ValueError(f"timing must be one of {TIMINGS}, got {self.mode!r}")
+        if self.slot_s is not None and not (self.slot_s > 2 * self.guard_s):
+            raise ValueError(
+                f"--slot-s {self.slot_s} must exceed twice the guard ({2 * self.guard_s:g} s)"
+            )
+        if not 0 <= self.guard_s < 10:
+            raise ValueError(f"--guard-s must be in [0, 10), got {self.guard_s}")
+
+    @property
+    def slotted(self) -> bool:
+        return self.mode == "slotted"
+
+
 @dataclass(frozen=True)
 class FaultsConfig:
     """The faults to inject (parsed :class:`~simhost.faults.Fault` objects, in option order)."""
@@ -130,6 +161,7 @@ class MissionConfig:
     companions: CompanionsConfig = field(default_factory=CompanionsConfig)
     fleet: FleetConfig = field(default_factory=FleetConfig)
     conductor: ConductorConfig = field(default_factory=ConductorConfig)
+    timing: TimingConfig = field(default_factory=TimingConfig)
     faults: FaultsConfig = field(default_factory=FaultsConfig)
     plan: PlanConfig = field(default_factory=PlanConfig)
     formation: Formation = field(default=PAPER_FORMATION)
@@ -177,6 +209,10 @@ class MissionConfig:
             "resend_after_s": self.conductor.resend_after_s,
             **config_values(self.faults.faults),
         }
+        if self.timing.slotted:  # announced missions keep the keys they always had
+            d["timing"] = self.timing.mode
+            d["slot_s"] = self.timing.slot_s
+            d["guard_s"] = self.timing.guard_s
         if s.seed != p.seed:
             d["sensor_seed"] = s.seed
         if self.faults.seed != p.seed:

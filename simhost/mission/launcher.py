@@ -6,6 +6,7 @@ Each companion's stdout and stderr (its JSON log, :mod:`companion.logs`) go to
 
 from __future__ import annotations
 
+import signal
 import subprocess
 import sys
 import time
@@ -117,6 +118,22 @@ class CompanionLauncher:
         self._events.log("companion_killed", uav=k, pid=proc.pid)
         return proc.pid
 
+    def _signal(self, k: int, sig: signal.Signals, event: str) -> int | None:
+        proc = self.by_uav.get(k)
+        if proc is None or proc.poll() is not None:
+            return None
+        proc.send_signal(sig)
+        self._events.log(event, uav=k, pid=proc.pid)
+        return proc.pid
+
+    def pause(self, k: int) -> int | None:
+        """SIGSTOP companion ``k`` (it stalls: no thread runs until :meth:`resume`)."""
+        return self._signal(k, signal.SIGSTOP, "companion_paused")
+
+    def resume(self, k: int) -> int | None:
+        """SIGCONT companion ``k``."""
+        return self._signal(k, signal.SIGCONT, "companion_resumed")
+
     def exited(self) -> list[list[str]]:
         """Command lines of the children that have exited."""
         return [list(p.args) for p in self.children if p.poll() is not None]  # type: ignore[arg-type]
@@ -125,6 +142,7 @@ class CompanionLauncher:
         """SIGTERM every running child, SIGKILL those still running after the timeout."""
         for p in self.children:
             if p.poll() is None:
+                p.send_signal(signal.SIGCONT)  # a stalled (SIGSTOPped) child must see SIGTERM
                 p.terminate()
         deadline = time.monotonic() + self._stop_timeout_s
         for p in self.children:

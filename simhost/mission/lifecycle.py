@@ -61,6 +61,7 @@ class Mission:
         self.conductor: Conductor | None = None
         self.companions: CompanionLauncher | None = None
         self.fault_context: FaultContext | None = None
+        self.silent: Any = None  # simhost.mission.silent.SilentMission (--timing slotted)
         self.signing_key: bytes | None = None
         self.signing_key_file: str | None = None
         self._stack = contextlib.ExitStack()
@@ -119,6 +120,11 @@ class Mission:
 
         t = time.monotonic()
         self._open_zenoh()
+        if cfg.timing.slotted:
+            from simhost.mission.silent import SilentMission
+
+            self.silent = SilentMission(self)
+            self.silent.start_tap()
         self._start_fleet()
         self._start_sensor()
         self._start_conductor()
@@ -169,7 +175,11 @@ class Mission:
             from protocol.zenoh_security import secure_mission_configs
 
             self.secure = secure_mission_configs(
-                net.run, self.n_drones, self.out / "zenoh", listen_endpoint=net.zenoh_listen
+                net.run,
+                self.n_drones,
+                self.out / "zenoh",
+                listen_endpoint=net.zenoh_listen,
+                timing=self.cfg.timing.mode,
             )
             assert self.events is not None
             self.events.log("zenoh_secured", dictionary=str(self.secure.dictionary_file))
@@ -214,6 +224,7 @@ class Mission:
             vehicles,
             self.cfg.sensor.model(),
             on_event=self.events,
+            onboard=self.cfg.timing.slotted,
         )
         self._stack.callback(self.sensor.close)
         self.sensor.start()
@@ -234,6 +245,7 @@ class Mission:
                 else get_explore_mode(cfg.plan.explore).default_resend_after_s
             ),
             events=self.events,
+            timing=cfg.timing.mode,
         )
         self._stack.callback(self.conductor.close)
         self.conductor.start()
@@ -253,6 +265,8 @@ class Mission:
             extra=(
                 *cfg.companions.extra_args,
                 *(("--zenoh-config", str(secure.companion_configs[k])) if secure else ()),
+                *(self.silent.companion_args(k) if self.silent is not None else ()),
+                *self.faults.companion_args(k),
             ),
         )
 
@@ -264,7 +278,8 @@ class Mission:
             ids = range(self.n_drones)
             self.companions.reset_logs(ids)
             for k in ids:
-                self.companions.spawn(k)
+                if not self.faults.defers_spawn(k):
+                    self.companions.spawn(k)
 
     def _fault_context(self) -> FaultContext:
         cfg, plan = self.cfg, self.plan
@@ -294,7 +309,11 @@ class Mission:
     # ---- ready -----------------------------------------------------------------------------
 
     def wait_ready(self) -> None:
-        """Vehicles GUIDED, armed, at altitude; every companion alive, ready and subscribed."""
+        """Vehicles GUIDED, armed, at altitude; every companion alive, ready and subscribed (in
+        a silent mission: ready on its onboard status, then briefed)."""
+        if self.silent is not None:
+            self.silent.wait_ready()
+            return
         cfg, conductor, n = self.cfg, self.conductor, self.n_drones
         assert conductor is not None and self.companions is not None
         t = time.monotonic()
@@ -329,7 +348,10 @@ class Mission:
     # ---- rounds ----------------------------------------------------------------------------
 
     def run_rounds(self) -> list[RoundResult]:
-        """Run the schedule round by round (faults act on the conductor's round hooks)."""
+        """Run the schedule round by round (faults act on the conductor's round hooks); in a
+        silent mission, on the slot clock."""
+        if self.silent is not None:
+            return self.silent.run_rounds()
         plan, conductor = self.plan, self.conductor
         assert plan is not None and conductor is not None and self.fault_context is not None
         t = time.monotonic()
@@ -376,6 +398,8 @@ class Mission:
             rep["faults"] = self.faults.report(FAULTS)
         rep["summary"]["companions_absent"] = sorted({k for r in self.results for k in r.absent})
         rep["summary"]["resends"] = sum(r.resends for r in self.results)
+        if self.silent is not None:
+            self.silent.add_to_report(rep)
         self.timings["report_s"] = time.monotonic() - t
         self.timings["total_s"] = time.monotonic() - self.t_start
         rep["timings"] = self.timings
