@@ -288,6 +288,10 @@ class SlottedRunner:
             c.counters["observations_unused"] = c.counters.get("observations_unused", 0) + 1
             return
         v = c.book.on_observation(obs)
+        if v.counter == "early":  # its slot has not begun on this clock (it runs late): kept
+            c.counters["early"] += 1
+            c.log.debug("observation_early", round=obs.round, slot=cur)
+            return
         if not v.accept:
             c._reject(v.counter or "malformed", v.reason, round=obs.round, seq=obs.seq)
             return

@@ -133,3 +133,35 @@ def at_most_one_action(run: CaseRun) -> tuple[int, int]:
 def receiver_in(rep: dict[str, Any], uav: int, rnd: int) -> bool:
     """Drone ``uav`` listened in round ``rnd``."""
     return any(r["round"] == rnd and uav in r["receivers"] for r in rep["rounds"])
+
+
+# ---- silent missions ---------------------------------------------------------------------------
+
+CONVERGED_M = 1.0e-4
+"""A disturbed silent mission has converged when every drone ends within this of its desired
+place (the paper's Table 11 bound on |Δρ|)."""
+
+
+def silent_checks(rep: dict[str, Any], checks: dict[str, bool]) -> int:
+    """The checks of every silent-mission row: no drone moved half way in a slot, nothing
+    crossed the radio during the silence. Returns the half moves (the row's bad moves)."""
+    s = rep.get("summary", {})
+    half = int(s.get("half_moves", -1))
+    checks["no half move (every slot ends at its start or at the reported target)"] = half == 0
+    checks["nothing on the radio during the silence"] = s.get("radio_during_silence") == 0
+    return max(half, 0)
+
+
+def position_in(rep: dict[str, Any], rnd: int, uav: int) -> list[float]:
+    """Drone ``uav``'s true position after round (slot) ``rnd`` (-1: the start)."""
+    if rnd < 0:
+        return list(rep["initial_xy"][uav])
+    return list(rep["rounds"][rnd]["live_xy"][uav])
+
+
+def next_receive_slot(rep: dict[str, Any], uav: int, after: int) -> int | None:
+    """The first round after ``after`` in which ``uav`` listens."""
+    for r in rep["rounds"][after + 1 :]:
+        if uav in r["receivers"]:
+            return int(r["round"])
+    return None

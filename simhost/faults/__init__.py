@@ -14,6 +14,14 @@ reliability checks), seeded and scheduled by round so a run can be repeated exac
   (:mod:`.observations`): lose, duplicate, delay, replay observations; reorder announcements.
 * ``--fuzz-zenoh N`` (:mod:`.fuzz`): N malformed payloads per key before every round.
 
+Timing faults of silent missions (``--timing slotted``):
+
+* ``--clock-offset K:SECONDS`` (:mod:`.clock_offset`): companion K's clock reads SECONDS off.
+* ``--short-slot K@SLOT[:LEFT_S]`` (:mod:`.short_slot`): K's fix of slot SLOT comes too late
+  for its move.
+* ``--start-late K@SLOT`` (:mod:`.late_start`): companion K starts only at slot SLOT.
+* ``--miss-slot K@SLOT`` (:mod:`.missed_slot`): companion K stalls through slot SLOT.
+
 The conductor re-sends a round's announcement and the missing receivers' observations every
 ``--resend-after-s`` while reports are missing; companions drop the copies as duplicates.
 
@@ -36,11 +44,15 @@ from simhost.faults.base import (
     FaultSpecError,
     RowKind,
 )
+from simhost.faults.clock_offset import ClockOffset
 from simhost.faults.cut import CutMavlink
 from simhost.faults.fuzz import ZenohFuzz
 from simhost.faults.kill import KillCompanion
+from simhost.faults.late_start import LateStart
+from simhost.faults.missed_slot import MissedSlot
 from simhost.faults.observations import ObservationFaults
 from simhost.faults.router import RestartRouter
+from simhost.faults.short_slot import ShortSlot
 
 #: Every fault kind, in the order of their options and of their actions within a round.
 FAULTS: tuple[type[Fault], ...] = (
@@ -50,11 +62,16 @@ FAULTS: tuple[type[Fault], ...] = (
     RestartRouter,
     ObservationFaults,
     ZenohFuzz,
+    ClockOffset,
+    ShortSlot,
+    LateStart,
+    MissedSlot,
 )
 
 __all__ = [
     "FAULTS",
     "AttackMavlink",
+    "ClockOffset",
     "CompanionControl",
     "CutMavlink",
     "Evidence",
@@ -63,9 +80,12 @@ __all__ = [
     "FaultSet",
     "FaultSpecError",
     "KillCompanion",
+    "LateStart",
+    "MissedSlot",
     "ObservationFaults",
     "RestartRouter",
     "RowKind",
+    "ShortSlot",
     "ZenohFuzz",
     "add_arguments",
     "config_values",
