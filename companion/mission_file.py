@@ -70,6 +70,13 @@ def brief_from_obj(
         return MissionBrief(**fields)
     if "schedule" not in obj or "explore" not in obj:
         raise MissionFileError("a mission needs 'schedule' and 'explore' (or a MissionBrief)")
+    schedule = obj["schedule"]
+    if not (
+        isinstance(schedule, list)
+        and all(isinstance(r, list) and all(type(e) is int for e in r) for r in schedule)
+    ):
+        raise MissionFileError("'schedule' must be a list of lists of drone numbers")
+    rows = tuple(tuple(sorted({0, 1, *r})) for r in schedule)
     timing = obj.get("timing") or {}
     if not isinstance(timing, Mapping):
         raise MissionFileError("'timing' must be an object")
@@ -92,13 +99,6 @@ def brief_from_obj(
                 f"the mission has no {name}: give --{name.replace('_', '-')} or put it in the "
                 "file" + ("'s 'timing' object" if name != "run" else "")
             )
-    schedule = obj["schedule"]
-    if not isinstance(schedule, list) or not all(isinstance(r, list) for r in schedule):
-        raise MissionFileError("'schedule' must be a list of emitter lists")
-    try:
-        rows = tuple(tuple(sorted({0, 1, *(int(e) for e in r)})) for r in schedule)
-    except (TypeError, ValueError) as exc:
-        raise MissionFileError(f"'schedule': {exc}") from None
     return MissionBrief(
         run=run_name,
         explore=obj["explore"],

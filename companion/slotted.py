@@ -54,12 +54,13 @@ class SlotBudget:
     """The deadline of one receiver's round in slot ``slot`` (the daemon's hooks, see
     :meth:`companion.daemon.Companion._run_round`). Times are the companion's wall clock."""
 
-    def __init__(self, runner: SlottedRunner, slot: int, deadline_s: float) -> None:
+    def __init__(self, runner: SlottedRunner, slot: int, start_s: float, deadline_s: float) -> None:
         self._r = runner
         self._c = runner.c
         self.slot = slot
         self.deadline_s = deadline_s
         self._t_start = self._c.clock.monotonic()
+        self.started_s = self._c.clock.wall() - start_s  # into the slot (own clock) at the start
         self._last_probe_s: float | None = None
         self._start_xy = self._c.current_local_xy
 
@@ -137,6 +138,7 @@ class SlotBudget:
         c.log.info(
             "slot_work",
             round=self.slot,
+            started_s=round(self.started_s, 4),
             work_s=round(work, 4),
             settle_s=None if settle_s is None else round(settle_s, 4),
             left_s=round(left, 4),
@@ -356,7 +358,8 @@ class SlottedRunner:
         m = self.mission
         assert m is not None and c.book.current is not None
         r = obs.round
-        c._run_round(c.book.current, obs, SlotBudget(self, r, m.timing.deadline_s(r)))
+        t = m.timing
+        c._run_round(c.book.current, obs, SlotBudget(self, r, t.start_s(r), t.deadline_s(r)))
         if c.status.round == r and c.status.is_round_report:
             self.reported.add(r)
 

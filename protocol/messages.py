@@ -62,9 +62,9 @@ STATES = (
 ROUND_REPORT_STATES = frozenset(
     {"done", "held_ambiguous", "held_refused", "held_error", "emitting", "held_late"}
 )
-# A silent mission's schedule: at most this many slots (a brief of 4096 four-emitter slots is
-# about 45 KiB, over the payload limit anyway; 1024 fit).
-MAX_SLOTS = 4096
+# A silent mission's schedule: at most this many slots (1024 four-emitter slots are about
+# 11 KiB, within the payload limit).
+MAX_SLOTS = 1024
 MAX_SLOT_S = 3600.0
 
 

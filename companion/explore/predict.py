@@ -62,7 +62,8 @@ class PredictMode(ExploreMode):
 
     name = "predict"
     default_resend_after_s = 1.0  # a live predict round takes milliseconds
-    slot_work_s = 0.25  # measured: docs/simhost.md "Silent missions"
+    # at most 0.082 s from slot start to target sent, 381 rounds at load avg 8-13 (docs/simhost.md)
+    slot_work_s = 0.2
     # Every predict schedule ends at the float64 floor, so the planner scores the whole
     # trajectory (faster convergence scores higher).
     default_objective = "trajectory"

@@ -39,7 +39,8 @@ class ProbeMode(ExploreMode):
 
     name = "probe"
     default_resend_after_s = 5.0  # a live probe round takes seconds (605 probes)
-    slot_work_s = 3.0  # measured: docs/simhost.md "Silent missions"
+    # at most 1.89 s from slot start to target sent, 127 rounds at load avg 10-13 (docs/simhost.md)
+    slot_work_s = 2.4
     default_objective = "final"  # the paper's Eq. 29 on the final positions
     uses_search_step = True
 

@@ -15,6 +15,7 @@ from protocol.messages import (
     Bearing,
     BearingObservation,
     CompanionStatus,
+    MissionBrief,
     ProbeRequest,
     RoundAnnouncement,
     decode,
@@ -31,6 +32,9 @@ SEEDS = [
     ),
     ProbeRequest(4, 2, 1, (0.5, 1.5, -10.0)),
     CompanionStatus(4, 2, "done", 9, (0.5, 1.5, -10.0), (1.0, 2.0), 0.01, {"m": "x"}, 3, {"a": 1}),
+    MissionBrief(
+        "r", "probe", ((0, 1), (0, 1, 3)), 100.0, 9, 4, 4, 4.0, 10, 0.5, 0.8, 1e9, 3.0, 0.25
+    ),
 ]
 SEED_OBJS = [json.loads(encode(m)) for m in SEEDS]
 TYPES = list(MESSAGE_TYPES.values())

@@ -12,9 +12,11 @@ from protocol.errors import ProtocolError
 from protocol.messages import (
     MAX_PAYLOAD_BYTES,
     ROUND_REPORT_STATES,
+    STATES,
     Bearing,
     BearingObservation,
     CompanionStatus,
+    MissionBrief,
     ProbeRequest,
     RoundAnnouncement,
     decode,
@@ -48,7 +50,23 @@ STATUS = CompanionStatus(
     detail=None,
     t_s=3.5,
 )
-ALL = [ROUND, OBS, PROBE, STATUS]
+BRIEF = MissionBrief(
+    run="run-1",
+    explore="predict",
+    schedule=((0, 1), (0, 1, 2, 5), (0, 1, 8, 9)),
+    radius_m=100.0,
+    n_circle=9,
+    grid_w=4,
+    grid_h=4,
+    step0_m=4.0,
+    n_inter=10,
+    eta_inter=0.5,
+    eta_outer=0.8,
+    t0_unix_s=1731000000.25,
+    slot_s=0.8,
+    guard_s=0.25,
+)
+ALL = [ROUND, OBS, PROBE, STATUS, BRIEF]
 
 
 def obj(msg: object) -> dict:
@@ -311,6 +329,50 @@ def test_status_rules() -> None:
         assert info.value.field.split("[")[0].split(".")[0] == name, name
 
 
+def test_mission_brief_json_and_rules() -> None:
+    o = obj(BRIEF)
+    assert o["schedule"] == [[0, 1], [0, 1, 2, 5], [0, 1, 8, 9]]
+    assert list(o)[:4] == ["schema", "type", "run", "explore"]
+    assert BRIEF.n_drones == 10
+    for name, value, field in (
+        ("schedule", [], "schedule"),
+        ("schedule", [[0, 2]], "schedule[0]"),  # FY01 missing
+        ("schedule", [[0, 1, 1]], "schedule[0]"),  # not distinct
+        ("schedule", [[0, 1, 10]], "schedule[0][2]"),  # outside a 10-drone formation
+        ("schedule", [[0, 1, 1.0]], "schedule[0][2]"),
+        ("schedule", [[0, 1], 3], "schedule[1]"),
+        ("schedule", [[0, 1]] * 1025, "schedule"),
+        ("slot_s", 0.0, "slot_s"),
+        ("slot_s", 7200.0, "slot_s"),
+        ("guard_s", 0.4, "guard_s"),  # not below half the slot
+        ("guard_s", -0.1, "guard_s"),
+        ("t0_unix_s", -1.0, "t0_unix_s"),
+        ("radius_m", 0.0, "radius_m"),
+        ("n_circle", 3, "n_circle"),
+        ("n_circle", 9.0, "n_circle"),
+        ("grid_w", 0, "grid_w"),
+        ("eta_outer", 0.0, "eta_outer"),
+        ("explore", "Probe", "explore"),
+        ("run", "a/b", "run"),
+    ):
+        broken = dict(o)
+        broken[name] = value
+        with pytest.raises(ProtocolError) as info:
+            decode(payload(broken), MissionBrief)
+        assert info.value.field == field, (name, value, info.value)
+    small = dict(o, n_circle=4, schedule=[[0, 1, 4]])
+    assert decode(payload(small), MissionBrief).n_drones == 5
+    with pytest.raises(ProtocolError) as info:
+        decode(payload(dict(o, n_circle=4)), MissionBrief)  # FY05, FY08, FY09 outside 5
+    assert info.value.field == "schedule[1][3]"
+
+
+def test_held_late_is_a_round_report() -> None:
+    assert "held_late" in STATES and "held_late" in ROUND_REPORT_STATES
+    st = CompanionStatus(uav=3, round=4, state="held_late", seq=1, detail="slot 4: no time")
+    assert st.is_round_report and decode(encode(st), CompanionStatus) == st
+
+
 def test_protocol_error_is_value_error_and_names_field() -> None:
     err = ProtocolError("bearings[0].track", "must be a JSON integer", 1.5)
     assert isinstance(err, ValueError)
@@ -333,3 +395,29 @@ def test_keys() -> None:
     for bad in (-1, 255, True, 1.0):
         with pytest.raises(ValueError):
             keys.status_key("r", bad)  # type: ignore[arg-type]
+
+
+def test_onboard_keys() -> None:
+    assert keys.mission_key("r") == "emcon/r/mission"
+    assert keys.onboard_prefix("r", 3) == "emcon/r/uav/3/onboard"
+    assert keys.onboard_bearings_key("r", 3) == "emcon/r/uav/3/onboard/bearings"
+    assert keys.onboard_probe_key("r", 3) == "emcon/r/uav/3/onboard/probe"
+    assert keys.onboard_status_key("r", 3) == "emcon/r/uav/3/onboard/status"
+    assert keys.onboard_status_selector("r") == "emcon/r/uav/*/onboard/status"
+    assert keys.onboard_selector("r", 3) == "emcon/r/uav/3/onboard/**"
+    assert keys.onboard_selector("r") == "emcon/r/uav/*/onboard/**"
+    for key in (keys.onboard_status_key("r", 3), "emcon/r/uav/3/onboard/anything/else"):
+        assert keys.onboard_uav(key, "r") == 3
+        assert keys.uav_from_key(key) == 3
+    for radio in (
+        keys.status_key("r", 3),  # the announced status goes over the radio
+        keys.bearings_key("r", 3),
+        keys.round_key("r"),
+        keys.mission_key("r"),
+        keys.alive_key("r", 3),
+        keys.onboard_status_key("other", 3),  # another run
+        "emcon/r/uav/03/onboard/status",  # not the drone's canonical number
+        "emcon/r/uav/3/onboard",  # the prefix itself is no key of the bus
+        "emcon/r/uav/255/onboard/status",
+    ):
+        assert keys.onboard_uav(radio, "r") is None, radio

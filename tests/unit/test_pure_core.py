@@ -34,6 +34,7 @@ PURE_MODULES = (
     "protocol.autopilot_modes",
     "companion.perceive",
     "companion.round_logic",
+    "companion.slots",
     "simhost.sensor",
     "simhost.planner.encoding",
     "simhost.planner.ga",
