@@ -6,10 +6,12 @@ on loopback) with seeded fault options; see :mod:`simhost.faults` and :mod:`simh
     .venv/bin/python scripts/reliability_campaign.py            # full campaign (seeds 3, 1, 6)
     .venv/bin/python scripts/reliability_campaign.py --quick    # the fast half (as in CI)
     .venv/bin/python scripts/reliability_campaign.py --quick --no-write --out /tmp/rc
+    .venv/bin/python scripts/reliability_campaign.py --silent   # the timing faults (silent)
 
 The table goes between ``<!-- campaign:begin -->`` and ``<!-- campaign:end -->`` in the document
-(``--doc``); every row, with every check, is also written to ``OUT/campaign.json``. Exit code 0
-when every row passed, 1 otherwise.
+(``--doc``; with ``--silent``, between ``<!-- silent-campaign:begin -->`` and its end marker);
+every row, with every check, is also written to ``OUT/campaign.json`` (``silent-campaign.json``).
+Exit code 0 when every row passed, 1 otherwise.
 """
 
 from __future__ import annotations
@@ -21,30 +23,38 @@ import sys
 import time
 from pathlib import Path
 
-from simhost.reliability import full_cases, markdown_table, quick_cases, run_case
+from simhost.reliability import full_cases, markdown_table, quick_cases, run_case, silent_cases
 
 BEGIN, END = "<!-- campaign:begin -->", "<!-- campaign:end -->"
+SILENT_BEGIN, SILENT_END = "<!-- silent-campaign:begin -->", "<!-- silent-campaign:end -->"
 
 
-def write_table(doc: Path, text: str) -> None:
-    body = doc.read_text() if doc.exists() else f"# Reliability\n\n{BEGIN}\n{END}\n"
-    if BEGIN not in body or END not in body:
-        body += f"\n{BEGIN}\n{END}\n"
-    head, rest = body.split(BEGIN, 1)
-    _, tail = rest.split(END, 1)
-    doc.write_text(f"{head}{BEGIN}\n{text}\n{END}{tail}")
+def write_table(doc: Path, text: str, begin: str = BEGIN, end: str = END) -> None:
+    body = doc.read_text() if doc.exists() else f"# Reliability\n\n{begin}\n{end}\n"
+    if begin not in body or end not in body:
+        body += f"\n{begin}\n{end}\n"
+    head, rest = body.split(begin, 1)
+    _, tail = rest.split(end, 1)
+    doc.write_text(f"{head}{begin}\n{text}\n{end}{tail}")
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="only the fast half (one seed, short)")
+    p.add_argument(
+        "--silent", action="store_true", help="only the silent missions' timing faults (seed 3)"
+    )
     p.add_argument("--seeds", default="3,1,6", help="seeds of the full campaign [3,1,6]")
     p.add_argument("--out", default="out/reliability", help="mission outputs [out/reliability]")
     p.add_argument("--doc", default="docs/reliability.md", help="document to write the table in")
     p.add_argument("--no-write", action="store_true", help="print the table only")
     args = p.parse_args(argv)
     seeds = tuple(int(s) for s in args.seeds.split(","))
-    cases = quick_cases(seeds[0]) if args.quick else full_cases(seeds)
+    if args.silent:
+        seeds = (3,)  # the silent cases' drones and slots fit seed 3's schedule
+        cases = silent_cases(seeds[0])
+    else:
+        cases = quick_cases(seeds[0]) if args.quick else full_cases(seeds)
     out = Path(args.out)
     rows = []
     t0 = time.monotonic()
@@ -59,18 +69,24 @@ def main(argv: list[str] | None = None) -> int:
                 failed = [k for k, ok in r["checks"].items() if not ok]
                 print(f"    {r['row']}: failed {failed}", flush=True)
     wall = time.monotonic() - t0
-    table = markdown_table(rows)
-    cmd = "scripts/reliability_campaign.py" + (" --quick" if args.quick else "")
+    table = markdown_table(rows, "half moves") if args.silent else markdown_table(rows)
+    cmd = "scripts/reliability_campaign.py" + (
+        " --quick" if args.quick else " --silent" if args.silent else ""
+    )
     stamp = (
         f"Made by `.venv/bin/python {cmd}` ({len(cases)} missions, {wall:.0f} s wall, "
-        f"seeds {','.join(map(str, seeds[:1] if args.quick else seeds))}, "
+        f"seeds {','.join(map(str, seeds[:1] if args.quick or args.silent else seeds))}, "
         f"{platform.machine()}, Python {platform.python_version()})."
     )
     text = f"{stamp}\n\n{table}"
     print(text)
-    (out / "campaign.json").write_text(json.dumps(rows, indent=1, default=str))
+    name = "silent-campaign.json" if args.silent else "campaign.json"
+    (out / name).write_text(json.dumps(rows, indent=1, default=str))
     if not args.no_write:
-        write_table(Path(args.doc), text)
+        if args.silent:
+            write_table(Path(args.doc), text, SILENT_BEGIN, SILENT_END)
+        else:
+            write_table(Path(args.doc), text)
     return 0 if all(r["passed"] for r in rows) else 1
 
 

@@ -51,6 +51,7 @@ __all__ = [
     "markdown_table",
     "quick_cases",
     "run_case",
+    "silent_cases",
     "tlog_distinct_targets",
     "undisturbed_error_m",
 ]
@@ -125,9 +126,33 @@ def quick_cases(seed: int = 3) -> list[Case]:
     ]
 
 
+SILENT_OFFSETS = ("3:0.2", "5:-0.2", "7:0.2", "9:-0.2")
+
+
+def silent_cases(seed: int = 3) -> list[Case]:
+    """Silent missions (``--timing slotted``, the slot at its documented minimum) with the
+    timing faults. The drones and slots fit seed 3's schedule (FY07 listens in slot 10)."""
+    silent = ("--timing", "slotted", "--seed", str(seed))
+    offsets = tuple(a for o in SILENT_OFFSETS for a in ("--clock-offset", o))
+    return [
+        Case(f"silent-offsets-s{seed}", (*silent, *offsets), ("clock_offset",)),
+        Case(
+            f"silent-probe-offsets-s{seed}",
+            (*silent, "--explore", "probe", "--rounds", "8", *offsets),
+            ("clock_offset",),
+        ),
+        Case(
+            f"silent-timing-s{seed}",
+            (*silent, "--start-late", "4@5", "--miss-slot", "6@8", "--short-slot", "7@10"),
+            ("late_start", "missed_slot", "short_slot"),
+        ),
+    ]
+
+
 def full_cases(seeds: tuple[int, ...] = (3, 1, 6)) -> list[Case]:
     """The whole campaign: the quick cases on several seeds, with 30-round missions and more
-    fuzzing, plus observation faults at higher rates."""
+    fuzzing, plus observation faults at higher rates. (The silent missions' timing faults are
+    :func:`silent_cases`, a table of their own.)"""
     out: list[Case] = []
     for s in seeds:
         for c in quick_cases(s):
@@ -195,6 +220,10 @@ _TABLE_ORDER = (
     "kill_restart",
     "kill_never_back",
     "router_restart",
+    "clock_offset",
+    "short_slot",
+    "late_start",
+    "missed_slot",
 )
 _ROWS = row_kinds()
 ROW_TITLES: dict[str, str] = {
@@ -281,11 +310,14 @@ def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
-def markdown_table(rows: list[dict[str, Any]]) -> str:
+def markdown_table(
+    rows: list[dict[str, Any]], moves: str = "moves on forged/stale/malformed"
+) -> str:
+    """The campaign's table; ``moves`` titles the bad-moves column (silent rows: half moves)."""
     agg = aggregate(rows)
     lines = [
-        "| fault or bad input | missions | times | crashes | lost round reports | moves on "
-        "forged/stale/malformed | final max error (undisturbed) | pass |",
+        "| fault or bad input | missions | times | crashes | lost round reports | "
+        f"{moves} | final max error (undisturbed) | pass |",
         "|---|---:|---:|---:|---:|---:|---|---|",
     ]
     for a in agg:
