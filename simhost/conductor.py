@@ -250,6 +250,11 @@ class Conductor:
         for hook in self._round_end_hooks:
             hook(plan, result)
 
+    def latest_status(self) -> dict[int, CompanionStatus]:
+        """A copy of every companion's latest status (taken under the tap's lock)."""
+        with self._cond:
+            return dict(self.latest)
+
     def reports_of(self, round_: int) -> dict[int, CompanionStatus]:
         """Every companion's report of round (slot) ``round_`` received so far."""
         with self._cond:

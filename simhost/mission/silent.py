@@ -185,7 +185,7 @@ class SilentMission:
         n_slots = len(brief.schedule)
 
         def unbriefed() -> list[int]:
-            latest = dict(conductor.latest)
+            latest = conductor.latest_status()
             return [
                 k
                 for k in present
