@@ -62,8 +62,9 @@ class PredictMode(ExploreMode):
 
     name = "predict"
     default_resend_after_s = 1.0  # a live predict round takes milliseconds
-    # at most 0.082 s from slot start to target sent, 381 rounds at load avg 8-13 (docs/simhost.md)
-    slot_work_s = 0.2
+    # slot start to target sent: at most 0.082 s in 381 rounds at load avg 8-13, 0.15 s at 25,
+    # 0.45 s (a starved companion) at 20 beside 4 busy loops (docs/simhost.md)
+    slot_work_s = 0.4
     # Every predict schedule ends at the float64 floor, so the planner scores the whole
     # trajectory (faster convergence scores higher).
     default_objective = "trajectory"

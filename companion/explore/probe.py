@@ -39,8 +39,9 @@ class ProbeMode(ExploreMode):
 
     name = "probe"
     default_resend_after_s = 5.0  # a live probe round takes seconds (605 probes)
-    # at most 1.89 s from slot start to target sent, 127 rounds at load avg 10-13 (docs/simhost.md)
-    slot_work_s = 2.4
+    # slot start to target sent: at most 1.89 s in 127 rounds at load avg 10-13, 2.41 s at 19
+    # beside 4 busy loops, 2.55 s (with the +0.2 s clocks) at 25 (docs/simhost.md)
+    slot_work_s = 3.4
     default_objective = "final"  # the paper's Eq. 29 on the final positions
     uses_search_step = True
 

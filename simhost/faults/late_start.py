@@ -76,9 +76,9 @@ class LateStart(Fault):
             k, r = int(f["uav"]), int(f["round"])
             gone = missed.get(str(k), [])
             joined = min((s for s in range(len(rep["rounds"])) if s not in gone), default=None)
-            checks[f"the report names FY{k:02d}'s missed slots (0..{r - 1} at least)"] = (
-                gone[:r] == list(range(r))
-            )
+            checks[f"the report names FY{k:02d}'s missed slots (0..{r - 1} at least)"] = gone[
+                :r
+            ] == list(range(r))
             checks[f"FY{k:02d} joined and reported every slot after"] = joined is not None and (
                 gone == list(range(joined))
             )

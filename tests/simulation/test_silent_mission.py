@@ -69,7 +69,7 @@ def test_predict_at_the_minimum_slot_with_offset_clocks_and_the_silent_acl(
     run = _run(tmp_path, "silent-acl", "--secure-zenoh", *OFFSETS, rows=("clock_offset",))
     rep = _check_silent(run, 30)
     t = rep["timing"]
-    assert t["slot_s"] == t["minimum"]["slot_s"] == pytest.approx(0.8) and not t["below_minimum"]
+    assert t["slot_s"] == t["minimum"]["slot_s"] == pytest.approx(1.0) and not t["below_minimum"]
     assert rep["config"]["secure_zenoh"] is True
     row = run.rows[0]
     assert row["passed"], row["checks"]
@@ -91,7 +91,7 @@ def test_predict_at_the_minimum_slot_with_offset_clocks_and_the_silent_acl(
 def test_probe_at_the_minimum_slot_with_offset_clocks(tmp_path: Path) -> None:
     run = _run(tmp_path, "silent-probe", "--explore", "probe", "--rounds", "8", *OFFSETS)
     rep = _check_silent(run, 8)
-    assert rep["timing"]["slot_s"] == pytest.approx(3.0)
+    assert rep["timing"]["slot_s"] == pytest.approx(4.0)
     probes = [int(n) for r in rep["rounds"] for n in r["probes"].values()]
     assert min(probes) > 0  # every receiver probed its own sensor, on its onboard bus
     assert sum(probes) == sum(rep["counters"]["probe_replies_per_uav"].values())
