@@ -48,9 +48,11 @@ def make_registry(modes: Iterable[ExploreMode]) -> dict[str, ExploreMode]:
             raise ValueError(f"explore mode {m.name!r} registered twice")
         if not (math.isfinite(m.default_resend_after_s) and m.default_resend_after_s > 0):
             raise ValueError(f"explore mode {m.name!r}: default_resend_after_s must be > 0")
-        work = getattr(m, "slot_work_s", None)
-        if not (isinstance(work, int | float) and math.isfinite(work) and work > 0):
-            raise ValueError(f"explore mode {m.name!r}: slot_work_s must be > 0")
+        work = m.slot_work_s
+        if work is not None and not (
+            isinstance(work, int | float) and math.isfinite(work) and work > 0
+        ):
+            raise ValueError(f"explore mode {m.name!r}: slot_work_s must be > 0 or None")
         out[m.name] = m
     return out
 

@@ -142,10 +142,11 @@ class ExploreMode(ABC):
       observations this often (seconds) while reports are missing; it should exceed the time a
       round of this mode normally takes.
     * ``default_objective``: the planner's default fitness objective, "final" or "trajectory".
-    * ``slot_work_s``: what one live round of this mode takes, from its observation to its
-      target (probes included), at most, measured on the project's 2-core machine under load;
-      a silent mission's documented minimum slot is built on it
-      (:func:`companion.slots.slot_minimum_s`).
+    * ``slot_work_s``: what one live round of this mode takes, from its slot's start to its
+      target sent (probes included), at most, measured on the project's 2-core machine under
+      load; a silent mission's documented minimum slot is built on it
+      (:func:`companion.slots.slot_minimum_s`). None (the default): not measured, a silent
+      mission of the mode needs an explicit ``--slot-s``.
     * ``uses_search_step``: the mode's moves follow the ADNS grid step of
       :class:`~companion.peje.params.SearchParams`; the standard GA baseline (fixed step) is
       defined only for such modes.
@@ -154,7 +155,7 @@ class ExploreMode(ABC):
     name: ClassVar[str]
     default_resend_after_s: ClassVar[float]
     default_objective: ClassVar[str]
-    slot_work_s: ClassVar[float]
+    slot_work_s: ClassVar[float | None] = None
     uses_search_step: ClassVar[bool] = False
 
     @abstractmethod

@@ -59,8 +59,10 @@ def max_move_m(predicted_xy: np.ndarray) -> float:
 def slot_minimum(explore: str, dynamics: str, predicted_xy: np.ndarray, guard_s: float) -> dict:
     """The documented minimum slot of a plan: the guard, the worst clock offset, the mode's
     measured round work (``ExploreMode.slot_work_s``) and the plan's largest move (flown with
-    the fleet's dynamics and seen settled). ``slot_s`` is None for probe mode with kinematic
-    dynamics: every probe is a flight, hundreds a round; no minimum is documented."""
+    the fleet's dynamics and seen settled). ``slot_s`` is None when there is no documented
+    minimum: a mode whose round work was never measured (``slot_work_s`` None), and a mode that
+    probes (``uses_search_step``) with kinematic dynamics, every probe a flight, hundreds a
+    round."""
     mode = get_explore_mode(explore)
     move = MoveModel(kind="instant" if dynamics == "instant" else "kinematic")
     longest = max_move_m(predicted_xy)
@@ -71,7 +73,7 @@ def slot_minimum(explore: str, dynamics: str, predicted_xy: np.ndarray, guard_s:
         "max_move_m": longest,
         "move_s": move.move_s(longest),
     }
-    if mode.uses_search_step and dynamics != "instant":
+    if mode.slot_work_s is None or (mode.uses_search_step and dynamics != "instant"):
         out["slot_s"] = None
     else:
         out["slot_s"] = slot_minimum_s(mode.slot_work_s, move.move_s(longest), guard_s)
@@ -98,7 +100,8 @@ class SilentMission:
         slot_s = cfg.timing.slot_s if cfg.timing.slot_s is not None else self.minimum["slot_s"]
         if slot_s is None:
             raise MissionError(
-                "probe mode with kinematic dynamics has no documented minimum slot: give --slot-s"
+                f"{cfg.plan.explore} mode with {cfg.fleet.dynamics} dynamics has no documented "
+                "minimum slot: give --slot-s"
             )
         self.slot_s = float(slot_s)
 

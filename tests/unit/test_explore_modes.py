@@ -143,6 +143,21 @@ def test_make_registry_rejects_bad_names_duplicates_and_defaults() -> None:
         check_explore_name("hold still")
 
 
+def test_slot_work_is_measured_or_none() -> None:
+    """A mode's round work in a silent slot: measured for the built-in modes, None (an explicit
+    --slot-s needed) for a mode that never was; a bad figure is refused."""
+    assert EXPLORE_MODES["predict"].slot_work_s == 0.4
+    assert EXPLORE_MODES["probe"].slot_work_s == 3.4
+    assert HoldMode.slot_work_s is None and make_registry([HoldMode()])["hold"] is not None
+
+    class Unmeasurable(HoldMode):
+        name = "unmeasurable"
+        slot_work_s = -1.0
+
+    with pytest.raises(ValueError, match="slot_work_s"):
+        make_registry([Unmeasurable()])
+
+
 # ------------------------------------------------------------------------------ the two modes
 
 
