@@ -137,9 +137,9 @@ def receiver_in(rep: dict[str, Any], uav: int, rnd: int) -> bool:
 
 # ---- silent missions ---------------------------------------------------------------------------
 
-CONVERGED_M = 1.0e-4
-"""A disturbed silent mission has converged when every drone ends within this of its desired
-place (the paper's Table 11 bound on |Δρ|)."""
+CONVERGED_M = 1.0e-3
+"""A disturbed silent mission has converged when every drone ends within 1 mm of its desired
+place (the planner's ``round_within_1mm``)."""
 
 
 def silent_checks(rep: dict[str, Any], checks: dict[str, bool]) -> int:

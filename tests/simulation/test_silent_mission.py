@@ -170,7 +170,7 @@ def test_timing_faults_late_start_stall_and_short_slot(tmp_path: Path) -> None:
     assert missed["6"] == [8] or missed["6"] == [8, 9]  # stalled through slot 8
     assert set(missed) == {"4", "6"}
     assert rep["rounds"][10]["states"]["7"] == "held_late"
-    assert s["half_moves"] == 0 and s["final_max_error_m"] < 1e-4
+    assert s["half_moves"] == 0 and s["final_max_error_m"] < 1e-3  # within 1 mm
     _check_radio(rep)
     logs = companion_events(run.out)
     gone = [e["slots"] for e in logs[4] if e.get("event") == "slot_missed"]

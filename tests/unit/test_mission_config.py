@@ -51,6 +51,10 @@ FLAT_KEYS = [
     "restart_router",
     "fault_observations",
     "fuzz_zenoh",
+    "clock_offset",
+    "short_slot",
+    "start_late",
+    "miss_slot",
 ]
 
 
@@ -73,6 +77,34 @@ def test_cli_config_flattens_to_the_known_keys() -> None:
     assert cfg.network.vehicle_url(3) == "tcp:0.0.0.0:5790"
     assert cfg.sensor.seed == cfg.plan.seed == cfg.faults.seed == 3
     assert [type(f) for f in cfg.faults.faults] == [faults.CutMavlink, faults.ZenohFuzz]
+    assert "timing" not in d  # announced missions keep their keys
+
+
+def test_a_silent_mission_config() -> None:
+    cfg = _cfg("--timing", "slotted", "--slot-s", "1.5", "--clock-offset", "3:-0.2")
+    d = cfg.to_dict()
+    assert list(d) == [*FLAT_KEYS, "timing", "slot_s", "guard_s"]
+    assert (d["timing"], d["slot_s"], d["guard_s"]) == ("slotted", 1.5, 0.25)
+    assert d["clock_offset"] == ["3:-0.2"] and cfg.timing.slotted
+    assert [type(f) for f in cfg.faults.faults] == [faults.ClockOffset]
+    assert cfg.faults.faults[0].companion_args(3) == ("--clock-offset-s", "-0.2")
+    assert cfg.faults.faults[0].companion_args(4) == ()
+    for argv, match in (
+        (("--timing", "slotted", "--slot-s", "0.4"), "twice the guard"),
+        (("--timing", "slotted", "--guard-s", "-1"), "guard"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            _cfg(*argv)
+    with pytest.raises(SystemExit):
+        _cfg("--timing", "fast")
+    # the timing faults need a silent mission, the others announced rounds
+    with pytest.raises(faults.FaultSpecError, match="--timing slotted"):
+        faults.FaultSet(_cfg("--clock-offset", "3:0.2").faults.faults).check(
+            10, 30, _cfg("--clock-offset", "3:0.2")
+        )
+    silent = _cfg("--timing", "slotted", "--cut-mavlink", "3@2")
+    with pytest.raises(faults.FaultSpecError, match="--timing announced"):
+        faults.FaultSet(silent.faults.faults).check(10, 30, silent)
     assert list(MissionConfig().to_dict()) == FLAT_KEYS  # the defaults too
 
 

@@ -308,3 +308,51 @@ def test_offset_clock() -> None:
     real = OffsetClock(0.2)
     assert abs(real.wall() - 0.2 - OffsetClock(0.0).wall()) < 0.05
     assert np.isfinite(real.monotonic())
+
+
+def _companion_args(*extra: str) -> list[str]:
+    return ["--uav", "3", "--mavlink", "tcp:127.0.0.1:1", "--zenoh-connect", "tcp/x:1", *extra]
+
+
+def test_the_companion_cli_takes_a_plan_file_as_its_mission(tmp_path: Path) -> None:
+    from companion.cli import build_parser, config_from_args
+
+    path = tmp_path / "plan.json"
+    path.write_text(json.dumps(_plan_json("predict")))
+    a = build_parser().parse_args(
+        _companion_args(
+            "--run",
+            "field1",
+            "--timing",
+            "slotted",
+            "--mission",
+            str(path),
+            "--t0-unix-s",
+            str(T0),
+            "--slot-s",
+            "1.0",
+            "--move-model",
+            "instant",
+        )
+    )
+    cfg = config_from_args(a)
+    assert cfg.timing == "slotted" and cfg.mission is not None
+    assert cfg.mission.run == "field1" and cfg.mission.slot_s == 1.0
+    assert cfg.move_model.kind == "instant"
+    # without a file the companion waits for the brief; timing flags alone make no mission
+    a = build_parser().parse_args(_companion_args("--run", "r", "--timing", "slotted"))
+    assert config_from_args(a).mission is None
+    for extra, match in (
+        (("--run", "r", "--slot-s", "1.0"), "need --timing slotted"),
+        (("--run", "r", "--timing", "slotted", "--slot-s", "1.0"), "complete a --mission"),
+        (("--run", "r", "--timing", "slotted", "--clock-offset-s", "nan"), "clock-offset"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            config_from_args(build_parser().parse_args(_companion_args(*extra)))
+    brief = brief_from_obj(_plan_json(), run="other", t0_unix_s=T0, slot_s=1.0)
+    path.write_bytes(encode(brief))
+    a = build_parser().parse_args(
+        _companion_args("--run", "r", "--timing", "slotted", "--mission", str(path))
+    )
+    with pytest.raises(ValueError, match="for run 'other'"):
+        config_from_args(a)  # a brief names its run: a companion of another refuses it
