@@ -673,8 +673,11 @@ class _DaemonRoundIO:
             self._seq += 1
             seq = self._seq
             req = ProbeRequest(receiver=cfg.uav, round=self._ann.round, seq=seq, target_ned=sent)
+            timeout_s = cfg.probe_timeout_s
+            if self._budget is not None:  # a silent slot: no probe may outlast the deadline
+                timeout_s = self._budget.probe_timeout_s(timeout_s, local)
             try:
-                raw = c.bus.probe(req, cfg.probe_timeout_s)
+                raw = c.bus.probe(req, timeout_s)
                 reply = decode(raw, BearingObservation, n_drones=cfg.formation.n_drones)
             except (ProbeFailed, ProtocolError) as exc:
                 c.counters["probe_failures"] += 1

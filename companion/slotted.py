@@ -100,6 +100,13 @@ class SlotBudget:
         )
         self._check("a probe and the way back", needed)
 
+    def probe_timeout_s(self, default_s: float, candidate_local_xy: tuple[float, float]) -> float:
+        """The probe's timeout: the default, but never past what leaves time to fly back to the
+        start point before the deadline (at least 10 ms)."""
+        back = self._start_xy or candidate_local_xy
+        way_back = self._c.cfg.move_model.move_s(_dist(candidate_local_xy, back))
+        return max(0.01, min(default_s, self.left_s() - way_back))
+
     def check_move(self, target_local_xy: tuple[float, float]) -> None:
         """May the round's move start? Flight time from where the vehicle is, plus settling."""
         here = self._vehicle_xy() or target_local_xy
