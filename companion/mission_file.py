@@ -83,6 +83,12 @@ def brief_from_obj(
     f_obj = obj.get("formation") or {}
     if not isinstance(f_obj, Mapping):
         raise MissionFileError("'formation' must be an object")
+    other = sorted(set(f_obj) - {"radius_m", "n_circle"})
+    if other:  # e.g. "desired_xy" of a general formation: not a circle, not describable here
+        raise MissionFileError(
+            f"'formation' has {other}: a silent mission's brief describes a circle formation "
+            "(radius_m, n_circle) only"
+        )
     base_f = formation or Formation()
     s_obj = (obj.get("config") or {}).get("search") or {}
     if not isinstance(s_obj, Mapping):

@@ -273,6 +273,11 @@ def test_a_minimal_subset_file(tmp_path: Path) -> None:
         ),
         ('{"explore": "predict", "schedule": [[2]], "x": NaN}', {"run": "r"}, "NaN"),
         ('{"type": "MissionBrief", "run": "r"}', {}, "missing"),
+        (
+            '{"explore": "predict", "schedule": [[2]], "formation": {"desired_xy": []}}',
+            {},
+            "circle",
+        ),
     ],
 )
 def test_bad_mission_files_are_named(
