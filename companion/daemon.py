@@ -141,6 +141,13 @@ class CompanionConfig:
                 raise ValueError("a mission file is for --timing slotted only")
             if self.mission.run != self.run:
                 raise ValueError(f"the mission is for run {self.mission.run!r}, not {self.run!r}")
+            m, f = self.mission, self.formation
+            if (m.radius_m, m.n_circle) != (f.radius_m, f.n_circle):
+                raise ValueError(
+                    f"the mission's formation (radius {m.radius_m:g} m, {m.n_circle} on the "
+                    f"circle) is not this companion's (--formation-radius-m {f.radius_m:g}, "
+                    f"--n-circle {f.n_circle})"
+                )
         if self.explore is not None:
             get_explore_mode(self.explore)  # UnknownExploreMode (a ValueError) names the known
         if not (math.isfinite(self.max_offset_m) and self.max_offset_m > 0):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -361,3 +362,6 @@ def test_the_companion_cli_takes_a_plan_file_as_its_mission(tmp_path: Path) -> N
     )
     with pytest.raises(ValueError, match="for run 'other'"):
         config_from_args(a)  # a brief names its run: a companion of another refuses it
+    path.write_bytes(encode(replace(brief, run="r", n_circle=8, schedule=((0, 1),))))
+    with pytest.raises(ValueError, match="formation"):
+        config_from_args(a)  # nor one of another formation
