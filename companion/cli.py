@@ -5,6 +5,10 @@ Example (drone FY03 of run ``demo``, vehicle on TCP 5790, simhost router on 7447
     emcon-companion --uav 3 --mavlink tcp:127.0.0.1:5790 \
         --zenoh-connect tcp/127.0.0.1:7447 --run demo --explore predict
 
+``--formation SPEC`` (``circle:N:R``, a JSON file or inline JSON; ``--formation-radius-m`` and
+``--n-circle`` are circle aliases) must be the mission's: ``emcon-simhost mission`` passes
+``protocol.formation_spec.formation_spec(f)``.
+
 Stops on SIGINT/SIGTERM within 2 s (sessions closed). Logs one JSON object per line on stderr.
 Exit codes: 0 stopped by signal, 2 bad arguments, 1 start-up failure.
 """
@@ -23,8 +27,7 @@ from companion.daemon import Companion, CompanionConfig
 from companion.explore import explore_mode_names
 from companion.logs import LEVELS, JsonLogger
 from companion.peje import SearchParams
-from companion.round_logic import DEFAULT_MAX_OFFSET_M
-from protocol.geometry import Formation
+from protocol.formation_cli import add_formation_arguments, formation_from_args
 from protocol.mavlink import load_signing_key
 
 
@@ -63,11 +66,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--max-offset-m",
         type=float,
-        default=DEFAULT_MAX_OFFSET_M,
-        help="refuse targets farther than this from the start point (m)",
+        default=None,
+        help="refuse targets farther than this from the start point (m) [max(40, 0.4 |FY01 - "
+        "FY00|): the planner's gate]",
     )
-    p.add_argument("--formation-radius-m", type=float, default=100.0)
-    p.add_argument("--n-circle", type=int, default=9, help="drones on the circle")
+    add_formation_arguments(p, radius_flags=("--formation-radius-m",))
     p.add_argument(
         "--altitude-m",
         type=float,
@@ -114,7 +117,7 @@ def config_from_args(a: argparse.Namespace) -> CompanionConfig:
         zenoh_connect=tuple(a.zenoh_connect),
         run=a.run,
         explore=a.explore,
-        formation=Formation(radius_m=a.formation_radius_m, n_circle=a.n_circle),
+        formation=formation_from_args(a),
         search=SearchParams(
             w=a.grid_w,
             h=a.grid_h,

@@ -54,12 +54,12 @@ from companion.perceive import (
     label,
 )
 from companion.round_logic import (
-    DEFAULT_MAX_OFFSET_M,
     RefusedTarget,
     Role,
     RoundBook,
     check_probe_reply,
     check_target,
+    default_max_offset_m,
     local_xy_of_ned,
     role_in,
 )
@@ -101,7 +101,7 @@ class CompanionConfig:
     )
     formation: Formation = field(default_factory=Formation)
     search: SearchParams = field(default_factory=SearchParams)
-    max_offset_m: float = DEFAULT_MAX_OFFSET_M
+    max_offset_m: float | None = None  # None: default_max_offset_m(formation)
     altitude_m: float | None = None  # None: keep the altitude the vehicle has when it becomes ready
     signing_key: bytes | None = None
     zenoh_config: Path | None = None
@@ -115,6 +115,8 @@ class CompanionConfig:
 
     def __post_init__(self) -> None:
         self.formation.check_id(self.uav)
+        if self.max_offset_m is None:
+            object.__setattr__(self, "max_offset_m", default_max_offset_m(self.formation))
         if self.explore is not None:
             get_explore_mode(self.explore)  # UnknownExploreMode (a ValueError) names the known
         if not (math.isfinite(self.max_offset_m) and self.max_offset_m > 0):

@@ -4,7 +4,8 @@
   observation is new, duplicated, stale, early or foreign. It is a small mutable record owned by
   the one worker thread of the daemon.
 * :func:`check_target`: the last gate before a target reaches the flight controller: finite and
-  within ``max_offset_m`` of the vehicle's start (its local origin).
+  within ``max_offset_m`` of the vehicle's start (its local origin); the default
+  :func:`default_max_offset_m` scales with the formation.
 * :func:`target_ned` / :func:`local_xy_of_ned`: vehicle-local xy (east, north) <-> MAVLink NED.
 
 Every rejection is a :class:`Verdict` with a counter name and a reason, so the daemon counts,
@@ -20,6 +21,7 @@ from enum import Enum
 import numpy as np
 from numpy.typing import NDArray
 
+from protocol.geometry import Formation
 from protocol.messages import BearingObservation, ProbeRequest, RoundAnnouncement
 
 
@@ -168,7 +170,21 @@ class RefusedTarget(ValueError):
 
 
 DEFAULT_MAX_OFFSET_M = 40.0
-"""Default ``--max-offset-m``: the farthest a companion sends its vehicle from its start point."""
+"""The smallest default ``--max-offset-m`` (m): the paper formation's (0.4 of its 100 m radius)."""
+
+MAX_OFFSET_FRACTION = 0.4
+"""The default ``--max-offset-m`` as a fraction of the formation's baseline ``|FY01 - FY00|``."""
+
+
+def default_max_offset_m(formation: Formation) -> float:
+    """Default ``--max-offset-m`` of a formation: ``max(40 m, 0.4 |FY01 - FY00|)``.
+
+    The farthest a companion sends its vehicle from its start point, and the gate the planner
+    simulates (:func:`hold_refused` in ``companion.explore.predict``), so both use this one value.
+    Start deviations scale with the baseline (``random:<fraction>:<seed>`` is a fraction of it),
+    so the gate does too: 40 m on the paper's 100 m circle (as always), 80 m on ``circle:50:200``,
+    160 m on ``circle:200:400``; never below 40 m on small formations."""
+    return max(DEFAULT_MAX_OFFSET_M, MAX_OFFSET_FRACTION * float(formation.baseline_m))
 
 
 def hold_refused(

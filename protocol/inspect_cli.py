@@ -4,6 +4,7 @@ Examples (see ``docs/inspect.md``)::
 
     emcon-inspect out/mission.tlog                       # summary per sysid and message type
     emcon-inspect out/mission.tlog --type SET_POSITION_TARGET_LOCAL_NED --origins out/report.json
+    emcon-inspect out/mission.tlog --origins starts.json --formation docs/formations/grid3x4.json
     emcon-inspect out/mission.tlog --json --sysid 3 --type HEARTBEAT
     emcon-inspect tcp:127.0.0.1:5760 --duration 3        # live: listen, then summarise
     emcon-inspect udp:127.0.0.1:14550 --follow           # live: one line per message
@@ -27,6 +28,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from protocol import mavlink as mav
+from protocol.formation_cli import add_formation_arguments, formation_from_args
 from protocol.geometry import Formation
 
 SETPOINT = "SET_POSITION_TARGET_LOCAL_NED"
@@ -301,10 +303,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="live link: listen S s (default 5; no limit with --follow)")  # fmt: skip
     p.add_argument("--origins", metavar="FILE.json",
                    help="start positions (report.json, [[x, y], ...]) for distances")  # fmt: skip
-    p.add_argument(
-        "--radius-m", type=float, default=100.0, help="formation radius (desired places)"
-    )
-    p.add_argument("--n-circle", type=int, default=9, help="drones on the formation circle")
+    add_formation_arguments(p, radius_flags=("--radius-m",))
     p.add_argument("--source-system", type=int, default=254,
                    help="sysid this tool uses on a live link (default 254)")  # fmt: skip
     return p
@@ -320,7 +319,10 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     live = is_link_url(args.source)
     if args.follow and not live:
         raise InspectError("--follow needs a live link (tcp:HOST:PORT or udp:HOST:PORT)")
-    formation = Formation(radius_m=args.radius_m, n_circle=args.n_circle)
+    try:
+        formation = formation_from_args(args)  # the desired places when --origins has none
+    except ValueError as exc:
+        raise InspectError(f"--formation: {exc}") from None
     origins = load_origins(args.origins, formation) if args.origins else None
     if live:
         duration = args.duration if args.duration is not None else (None if args.follow else 5.0)

@@ -15,8 +15,10 @@ Hook points (fault injection, later extensions): :meth:`Conductor.add_announce_f
 :meth:`Conductor.on_round_start` / :meth:`Conductor.on_round_end` register callbacks run before a
 round is announced (outside its wall time) and after its result is made.
 
-The pure pieces (:func:`receivers_of`, :func:`round_plans`, :func:`score_identification`) are
-separate so they can be tested without sockets.
+The pure pieces (:func:`receivers_of`, :func:`round_plans`, :func:`held_receivers`,
+:func:`score_identification`) are separate so they can be tested without sockets. Receivers the
+planner holds for a degenerate emitter set (``protocol.conditioning``) are announced as neither
+emitters nor receivers: they idle, as planned.
 """
 
 from __future__ import annotations
@@ -79,34 +81,59 @@ def receivers_of(emitters: Iterable[int], n_drones: int) -> tuple[int, ...]:
 
 @dataclass(frozen=True)
 class RoundPlan:
-    """One round to execute: emitters (with 0 and 1), receivers, step index, prediction."""
+    """One round to execute: emitters (with 0 and 1), receivers, step index, prediction.
+
+    ``held``: drones that neither emit nor receive because the round's emitter set cannot fix
+    them (the planner's :meth:`~simhost.planner.encoding.GeneTable.held_rows`); they are not
+    announced as receivers, get no observation and stay idle, exactly as the plan holds them."""
 
     round: int
     emitters: tuple[int, ...]
     receivers: tuple[int, ...]
     k_outer: int
     predicted_xy: np.ndarray | None = None
+    held: tuple[int, ...] = ()
+
+
+def held_receivers(emitters: Sequence[int], formation: Formation) -> tuple[int, ...]:
+    """Drones the planner holds in a round of ``emitters`` (a degenerate fix, at most two
+    emitters besides FY00 and FY01); () for emitter sets the gene table does not know."""
+    from simhost.planner.encoding import gene_table
+
+    table = gene_table(formation)
+    try:
+        code = table.code_of(tuple(emitters))
+    except ValueError:
+        return ()
+    return tuple(int(k) for k in np.nonzero(table.held_rows([code])[0])[0])
 
 
 def round_plans(
     schedule: Sequence[Sequence[int]],
     n_drones: int,
     predicted_xy: Sequence[np.ndarray] | None = None,
+    formation: Formation | None = None,
 ) -> list[RoundPlan]:
     """Turn a schedule (the emitters of each round) into round plans.
 
     ``schedule[r]`` lists round r's emitters; FY00 and FY01 are added when missing. ``predicted_xy``
-    (optional) holds the planner's positions after each round, shape (n_drones, 2) each.
+    (optional) holds the planner's positions after each round, shape (n_drones, 2) each. With
+    ``formation`` the receivers the planner holds for a degenerate fix are left out
+    (:func:`held_receivers`, ``RoundPlan.held``), so the live round is the planned one.
     """
     if predicted_xy is not None and len(predicted_xy) != len(schedule):
         raise ValueError(f"prediction has {len(predicted_xy)} rounds, the schedule {len(schedule)}")
+    if formation is not None and formation.n_drones != n_drones:
+        raise ValueError(f"formation has {formation.n_drones} drones, not {n_drones}")
     plans = []
     for r, picks in enumerate(schedule):
         em = tuple(sorted({0, 1, *(int(e) for e in picks)}))
         if any(not 0 <= e < n_drones for e in em):
             raise ValueError(f"round {r}: emitters {em} outside 0..{n_drones - 1}")
         pred = None if predicted_xy is None else np.asarray(predicted_xy[r], dtype=float)
-        plans.append(RoundPlan(r, em, receivers_of(em, n_drones), r, pred))
+        held = () if formation is None else held_receivers(em, formation)
+        recv = tuple(k for k in receivers_of(em, n_drones) if k not in held)
+        plans.append(RoundPlan(r, em, recv, r, pred, held))
     return plans
 
 
@@ -159,6 +186,7 @@ class RoundResult:
     published: list[int] = field(default_factory=list)
     absent: list[int] = field(default_factory=list)  # not alive at the start, no report
     resends: int = 0
+    held: list[int] = field(default_factory=list)  # idle: the emitter set cannot fix them
 
 
 RoundStartHook = Callable[[RoundPlan], None]
@@ -403,7 +431,11 @@ class Conductor:
         self.sensor.begin_round(ann, plan.emitters)
         self._announce(encode(ann))
         self.events.log(
-            "round_start", round=plan.round, emitters=plan.emitters, receivers=plan.receivers
+            "round_start",
+            round=plan.round,
+            emitters=plan.emitters,
+            receivers=plan.receivers,
+            **({"held": plan.held} if plan.held else {}),
         )
         published = self.sensor.publish_round(plan.receivers)
         deadline = t0 + self.round_timeout_s
@@ -463,6 +495,7 @@ class Conductor:
             wall_s=self._clock() - t0,
             absent=absent,
             resends=resends,
+            held=list(plan.held),
             max_live_vs_planned_m=lvp,
             max_error_m=max_distance_m(live, desired),
             published=published,

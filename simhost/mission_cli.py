@@ -5,6 +5,11 @@ Examples::
     emcon-simhost mission                                  # Table 9, predict, GA-IADNS, defaults
     emcon-simhost mission --explore probe --out out/probe
     emcon-simhost mission --no-spawn --zenoh-listen tcp/0.0.0.0:7447   # companions elsewhere
+    emcon-simhost mission --formation circle:50:200 --start random:0.1:2   # 50 drones
+    emcon-simhost mission --formation docs/formations/triangle15.json     # any formation
+
+A bad ``--formation`` or ``--start`` (or fault option) exits 2 with the entry named, before any
+router, vehicle or companion starts.
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ import sys
 import time
 
 from companion.explore import DEFAULT_MISSION_EXPLORE, explore_mode_names
+from protocol.formation_cli import add_formation_arguments, formation_from_args
 from protocol.ids import DEFAULT_BASE_PORT
 from simhost import faults
 from simhost.mission import (
@@ -29,13 +35,17 @@ from simhost.mission import (
     SensorConfig,
     run_mission,
 )
+from simhost.planner.starts import default_start_spec, start_positions
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_formation_arguments(p)
     p.add_argument(
         "--start",
-        default="table9",
-        help="start positions: table9 | random:<fraction>:<seed> | FILE (JSON) [table9]",
+        default=None,
+        help="start positions: table9 (circle:10:100 only; its default) | "
+        "random:<fraction of |FY01-FY00|>:<seed> (default random:0.1:0 on other formations) | "
+        "FILE | inline JSON",
     )
     p.add_argument("--explore", choices=explore_mode_names(), default=DEFAULT_MISSION_EXPLORE)
     p.add_argument("--algorithm", choices=("ga-iadns", "ga", "round-robin"), default="ga-iadns")
@@ -100,8 +110,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args: argparse.Namespace) -> MissionConfig:
-    """The mission's configuration from a parsed command line; :class:`FaultSpecError` (a
-    ValueError naming the option) for a bad fault option."""
+    """The mission's configuration from a parsed command line; a ValueError naming what was
+    wrong for a bad formation (:class:`~protocol.geometry.InvalidFormation`, naming the entry),
+    start (:class:`~simhost.planner.starts.InvalidStart`) or fault option
+    (:class:`FaultSpecError`). Nothing is opened or started here."""
+    formation = formation_from_args(args)
+    start = args.start if args.start is not None else default_start_spec(formation)
+    start_positions(start, formation)  # a bad start file fails here, before anything starts
     return MissionConfig(
         network=NetworkConfig(
             run=args.run,
@@ -130,7 +145,7 @@ def config_from_args(args: argparse.Namespace) -> MissionConfig:
         ),
         faults=FaultsConfig(faults=faults.from_args(args), seed=args.seed),
         plan=PlanConfig(
-            start=args.start,
+            start=start,
             explore=args.explore,
             algorithm=args.algorithm,
             schedule_file=args.schedule,
@@ -139,6 +154,7 @@ def config_from_args(args: argparse.Namespace) -> MissionConfig:
             population=args.population,
             seed=args.seed,
         ),
+        formation=formation,
         out_dir=args.out,
         json_path=args.json_path,
     )
@@ -146,7 +162,7 @@ def config_from_args(args: argparse.Namespace) -> MissionConfig:
 
 def run(args: argparse.Namespace) -> int:
     try:
-        cfg = config_from_args(args)  # parses the fault options: bad ones exit 2
+        cfg = config_from_args(args)  # formation, start, fault options: bad ones exit 2
     except ValueError as exc:
         print(f"emcon-simhost mission: {exc}", file=sys.stderr)
         return 2

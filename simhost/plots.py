@@ -1,8 +1,9 @@
 """Mission plots from a report dict: ``trajectories.png`` (Fig. 21 style) and ``fitness.png``.
 
-Fig. 21 of the paper shows, per round, each drone's polar radius ρ and its polar angle θ offset so
-that every desired angle is 0. ``fitness.png`` shows the planner's best fitness per generation when
-the plan has a history, and the live max error per round (log scale) in every case.
+``trajectories.png`` is cartesian for any formation (top view and distance per round); on a circle
+it adds Fig. 21 of the paper: per round, each drone's polar radius ρ and its polar angle θ offset
+so that every desired angle is 0. ``fitness.png`` shows the planner's best fitness per generation
+when the plan has a history, and the live max error per round (log scale) in every case.
 """
 
 from __future__ import annotations
@@ -27,23 +28,50 @@ def _track(report: Mapping[str, Any], key: str) -> np.ndarray:
     return np.asarray(rows, dtype=float)
 
 
+#: Legends list every drone up to this many; larger formations get none (unreadable).
+MAX_LEGEND_DRONES = 12
+
+
 def plot_trajectories(report: Mapping[str, Any], path: Path) -> None:
+    """Cartesian panels for any formation: (a) the top view (x east, y north) of every drone's
+    path from its start (dot) to its last place, desired places as crosses; (b) each drone's
+    distance to its desired place per round (log scale). A circle adds Fig. 21's polar panels:
+    (c) ρ and (d) θ offset so that every desired angle is 0."""
+    from simhost.report import formation_of
+
     live = _track(report, "live_xy")
     desired = np.asarray(report["desired_xy"], dtype=float)
-    rho, theta = xy_to_polar(live)
-    _, theta_d = xy_to_polar(desired)
-    dtheta_deg = np.degrees(np.asarray(wrap_pi(theta - theta_d[None, :])))
+    n = live.shape[1]
+    circle = formation_of(report).is_circle
     rounds = np.arange(live.shape[0])
-    fig, (ax_r, ax_t) = plt.subplots(1, 2, figsize=(12, 4.5))
-    for k in range(1, live.shape[1]):
-        ax_r.plot(rounds, rho[:, k], marker=".", label=f"FY{k:02d}")
-        ax_t.plot(rounds, dtheta_deg[:, k], marker=".", label=f"FY{k:02d}")
-    ax_r.set(xlabel="round", ylabel="ρ (m)", title="(a) polar radius ρ")
-    ax_t.set(xlabel="round", ylabel="θ − θ desired (°)", title="(b) polar angle θ, offset")
-    for ax in (ax_r, ax_t):
-        ax.grid(True, alpha=0.3)
-    ax_t.legend(fontsize=7, ncol=3)
-    fig.suptitle(f"Live mission {report.get('run', '')}: positions after each round")
+    nrows = 2 if circle else 1
+    fig, axes = plt.subplots(nrows, 2, figsize=(12, 4.8 * nrows), squeeze=False)
+    ax_xy, ax_d = axes[0]
+    dist = np.hypot(*(live - desired[None]).transpose(2, 0, 1))
+    for k in range(n):
+        (line,) = ax_xy.plot(live[:, k, 0], live[:, k, 1], lw=0.8, label=f"FY{k:02d}")
+        ax_xy.plot(live[0, k, 0], live[0, k, 1], ".", color=line.get_color())
+        if k >= 2:  # FY00 and FY01 never move
+            ax_d.semilogy(rounds, np.maximum(dist[:, k], 1e-12), marker=".", lw=0.8)
+    ax_xy.plot(desired[:, 0], desired[:, 1], "kx", ms=5, label="desired")
+    ax_xy.set(xlabel="x east (m)", ylabel="y north (m)", title="(a) top view: paths, desired ×")
+    ax_xy.set_aspect("equal", adjustable="datalim")
+    ax_d.set(xlabel="round", ylabel="distance to desired (m)", title="(b) distance per drone")
+    if circle:
+        rho, theta = xy_to_polar(live)
+        _, theta_d = xy_to_polar(desired)
+        dtheta_deg = np.degrees(np.asarray(wrap_pi(theta - theta_d[None, :])))
+        ax_r, ax_t = axes[1]
+        for k in range(1, n):
+            ax_r.plot(rounds, rho[:, k], marker=".", label=f"FY{k:02d}")
+            ax_t.plot(rounds, dtheta_deg[:, k], marker=".", label=f"FY{k:02d}")
+        ax_r.set(xlabel="round", ylabel="ρ (m)", title="(c) polar radius ρ (Fig. 21a)")
+        ax_t.set(xlabel="round", ylabel="θ − θ desired (°)", title="(d) polar angle θ, offset")
+    for ax in axes.flat:
+        ax.grid(True, which="both", alpha=0.3)
+    if n <= MAX_LEGEND_DRONES:
+        ax_xy.legend(fontsize=7, ncol=3)
+    fig.suptitle(f"Live mission {report.get('run', '')}: {n} drones, positions after each round")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

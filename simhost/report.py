@@ -3,7 +3,8 @@
 The report is a plain JSON-able dict built by :func:`build_report` from a finished
 :class:`simhost.mission.Mission`. Keys used here:
 
-* ``formation``: ``{"radius_m", "n_circle"}``;
+* ``formation``: :func:`protocol.formation_spec.formation_record` (``{"radius_m", "n_circle"}``
+  for a circle, ``{"desired_xy"}`` otherwise), read back by :func:`formation_of`;
 * ``desired_xy``, ``initial_xy``, ``planned_final_xy``, ``live_final_xy``: lists of ``[x, y]``
   (formation frame, metres), row k is FY0k;
 * ``rounds``: list of ``{"round", "emitters", "receivers", "live_xy", "planned_xy",
@@ -24,6 +25,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from protocol.formation_spec import formation_from_record, formation_record, formation_spec
 from protocol.geometry import Formation, wrap_pi, xy_to_polar
 from protocol.ids import sysid_of
 
@@ -35,8 +37,13 @@ REPORT_SCHEMA = 1
 
 
 def formation_of(report: Mapping[str, Any]) -> Formation:
-    f = report.get("formation", {})
-    return Formation(radius_m=float(f.get("radius_m", 100.0)), n_circle=int(f.get("n_circle", 9)))
+    """The report's formation (the paper's when the report has none, as old reports)."""
+    return formation_from_record(report.get("formation", {}), "report formation")
+
+
+def is_circle_report(report: Mapping[str, Any]) -> bool:
+    """True when the report's formation is a circle (polar figures apply)."""
+    return formation_of(report).is_circle
 
 
 def deviations(xy: ArrayLike, desired_xy: ArrayLike) -> dict[str, list[float]]:
@@ -69,14 +76,18 @@ def max_distance_m(a: ArrayLike, b: ArrayLike) -> float:
 
 
 def summarise(report: Mapping[str, Any]) -> dict[str, Any]:
-    """Headline figures of a report (used for ``report["summary"]`` and the markdown header)."""
+    """Headline figures of a report (used for ``report["summary"]`` and the markdown header).
+
+    The polar deviations (radial, angular) are those of a circle (Table 11); on any other
+    formation they are None."""
     desired = report["desired_xy"]
     live = report["live_final_xy"]
     dev = deviations(live, desired)
+    circle = is_circle_report(report)
     out: dict[str, Any] = {
         "final_max_error_m": float(np.max(dev["distance_m"])),
-        "final_max_radial_dev_m": float(np.max(np.abs(dev["radial_m"]))),
-        "final_max_angular_dev_deg": float(np.max(np.abs(dev["angular_deg"]))),
+        "final_max_radial_dev_m": float(np.max(np.abs(dev["radial_m"]))) if circle else None,
+        "final_max_angular_dev_deg": float(np.max(np.abs(dev["angular_deg"]))) if circle else None,
     }
     planned = report.get("planned_final_xy")
     if planned is not None:
@@ -143,6 +154,7 @@ def build_report(
                 "late": res.late,
                 "absent": res.absent,
                 "resends": res.resends,
+                **({"held": res.held} if res.held else {}),
                 "live_xy": res.live_xy.tolist(),
                 "planned_xy": pred.tolist(),
                 "max_live_vs_planned_m": res.max_live_vs_planned_m,
@@ -162,7 +174,7 @@ def build_report(
             for k, v in cfg.to_dict().items()
             if k not in ("formation", "companion_args") and v is not None
         },
-        "formation": {"radius_m": cfg.formation.radius_m, "n_circle": cfg.formation.n_circle},
+        "formation": formation_record(cfg.formation),
         "plan": {**plan.info, "schedule": [list(r) for r in plan.schedule]},
         "desired_xy": desired.tolist(),
         "initial_xy": plan.start_xy.tolist(),
@@ -246,8 +258,20 @@ def render_markdown(report: Mapping[str, Any]) -> str:
     summary = report.get("summary") or summarise(report)
     cfg = report.get("config", {})
     timings = report.get("timings", {})
+    formation = formation_of(report)
+    polar = ""
+    if summary.get("final_max_radial_dev_m") is not None:
+        polar = (
+            f" (radial {summary['final_max_radial_dev_m']:.3e} m, "
+            f"angular {summary['final_max_angular_dev_deg']:.3e}°)"
+        )
+    spec = formation_spec(formation)
+    shown = spec if len(spec) <= 80 else f"{formation.n_drones} drones (report.json: formation)"
     out = [
         f"# Mission report: run `{report.get('run', '?')}`",
+        "",
+        f"Formation: `{shown}`"
+        + ("" if formation.is_circle else " (not a circle: cartesian table only)"),
         "",
         "Configuration: "
         + ", ".join(f"{k} = `{v}`" for k, v in cfg.items() if not isinstance(v, dict | list)),
@@ -255,9 +279,7 @@ def render_markdown(report: Mapping[str, Any]) -> str:
         "## Result",
         "",
         f"- rounds completed: {summary.get('rounds_completed')}",
-        f"- live final max error against desired: {summary['final_max_error_m']:.3e} m "
-        f"(radial {summary['final_max_radial_dev_m']:.3e} m, "
-        f"angular {summary['final_max_angular_dev_deg']:.3e}°)",
+        f"- live final max error against desired: {summary['final_max_error_m']:.3e} m{polar}",
     ]
     if summary.get("planned_final_max_error_m") is not None:
         out.append(f"- planned final max error: {summary['planned_final_max_error_m']:.3e} m")
@@ -269,12 +291,15 @@ def render_markdown(report: Mapping[str, Any]) -> str:
     out.append(f"- late or missing round reports: {summary.get('late_reports', 0)}")
     if timings:
         out.append("- timings: " + ", ".join(f"{k} {v:.2f} s" for k, v in timings.items()))
+    out.append("")
+    if formation.is_circle:
+        out += [
+            "## Live final against desired positions, polar (Table 11 style)",
+            "",
+            polar_table(report["live_final_xy"], report["desired_xy"]),
+            "",
+        ]
     out += [
-        "",
-        "## Live final against desired positions, polar (Table 11 style)",
-        "",
-        polar_table(report["live_final_xy"], report["desired_xy"]),
-        "",
         "## Live final against desired positions, cartesian (Table 12 style)",
         "",
         cartesian_table(report["live_final_xy"], report["desired_xy"]),

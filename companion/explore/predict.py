@@ -4,7 +4,8 @@ Live, :func:`predict_move` fixes the receiver's position from the round's angles
 from the desired place) and moves by the difference to the desired place; the target is rounded
 through float32 as MAVLink carries it. Simulated, :func:`companion.peje.predict_targets_batch`
 does the same for a whole batch; a target the companion would refuse (non-finite, or beyond
-``DEFAULT_MAX_OFFSET_M`` of the start point) holds, as the companion does.
+``default_max_offset_m(formation)`` of the start point, the companion's default) holds, as the
+companion does.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from companion.explore.base import (
 )
 from companion.peje import float32_quantize, predict_step, predict_targets_batch
 from companion.perceive import locate_self
-from companion.round_logic import hold_refused
+from companion.round_logic import default_max_offset_m, hold_refused
 from protocol.geometry import Formation
 
 
@@ -105,7 +106,7 @@ class PredictMode(ExploreMode):
         )
         # A companion refuses a non-finite target or one beyond --max-offset-m and holds: the
         # plan does the same, so a diverging schedule scores badly instead of breaking the plan.
-        new = hold_refused(new, center)
+        new = hold_refused(new, center, default_max_offset_m(batch.formation))
         if batch.float32_transport:
             new = float32_quantize(new)
         return new

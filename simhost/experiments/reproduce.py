@@ -2,6 +2,12 @@
 
 Writes PNG + CSV/markdown into ``--out`` and a summary markdown (``--summary``, default
 ``<out>/summary.md``). ``--quick`` runs a small seeded version (CI).
+
+``--formation SPEC`` runs the same experiments on any formation (``circle:N:R``, a JSON file,
+inline JSON; default the paper's ``circle:10:100``) from ``--start`` (default Table 9 on the
+paper's formation, ``random:0.1:0`` elsewhere). The polar tables and figures (Table 11, Fig. 21's
+ρ/θ, Fig. 28's ρ/θ errors) exist on circles only; every formation gets the cartesian ones
+(Table 12, the distance of every drone to its place per round, Fig. 28's x/y errors).
 """
 
 from __future__ import annotations
@@ -11,6 +17,7 @@ import csv
 import dataclasses
 import math
 import statistics
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -19,12 +26,13 @@ import numpy as np
 
 from companion.explore import PredictMode, ProbeMode, explore_mode_names
 from companion.peje.params import SearchParams
-from protocol.geometry import PAPER_FORMATION, wrap_pi, xy_to_polar
+from protocol.formation_cli import add_formation_arguments, formation_from_args
+from protocol.formation_spec import formation_spec
+from protocol.geometry import PAPER_FORMATION, Formation, wrap_pi, xy_to_polar
 from simhost.planner.ga import GAConfig
 from simhost.planner.plan import PlanResult, plan
-from simhost.planner.starts import random_start_xy, table9_xy
+from simhost.planner.starts import default_start_spec, random_start_xy, start_positions
 
-F = PAPER_FORMATION
 PAPER_MODE = ProbeMode.name  # the paper's explore mode (Tables 11-12, Fig. 21, 27, 29-31)
 
 
@@ -34,6 +42,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--image-prefix", default="", help="prefix of image links in the summary")
     parser.add_argument("--quick", action="store_true", help="small seeded version for CI")
     parser.add_argument("--seed", type=int, default=0, help="the documented seed")
+    add_formation_arguments(parser)
+    parser.add_argument(
+        "--start",
+        default=None,
+        help="table9 (circle:10:100 only; its default) | random:<fraction>:<seed> (default "
+        "random:0.1:0 elsewhere) | FILE | inline JSON",
+    )
 
 
 def _plot():
@@ -64,9 +79,34 @@ def _plateau_generation(mean_fitness: tuple[float, ...], frac: float = 0.05) -> 
     return g + 1
 
 
-def _tables(res: PlanResult, out: Path) -> str:
+def _tables(res: PlanResult, out: Path, F: Formation) -> str:
     fin = res.final_xy
     des = F.all_desired_xy()
+    t11 = ""
+    if F.is_circle:
+        t11 = _table11(res, out, F) + "\n\nTable 12 (Cartesian):\n\n"
+    lines = [
+        "| UAV | x final (m) | x desired | Δx (m) | y final (m) | y desired | Δy (m) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    rows12 = []
+    for k in F.ids:
+        d = fin[k] - des[k]
+        rows12.append([f"FY{k:02d}", fin[k, 0], des[k, 0], d[0], fin[k, 1], des[k, 1], d[1]])
+        lines.append(
+            f"| FY{k:02d} | {fin[k, 0]:.6f} | {des[k, 0]:.5f} | {d[0]:+.2e} | {fin[k, 1]:.6f} | "
+            f"{des[k, 1]:.5f} | {d[1]:+.2e} |"
+        )
+    _write_csv(
+        out / "table12.csv", ["uav", "x_m", "x_des_m", "dx_m", "y_m", "y_des_m", "dy_m"], rows12
+    )
+    t12 = "\n".join(lines)
+    (out / "table12.md").write_text(t12 + "\n")
+    return t11 + t12
+
+
+def _table11(res: PlanResult, out: Path, F: Formation) -> str:
+    fin = res.final_xy
     rho, th = xy_to_polar(fin)
     lines = [
         "| UAV | ρ final (m) | ρ desired | Δρ (m) | θ final (°) | θ desired | Δθ (°) |",
@@ -88,28 +128,42 @@ def _tables(res: PlanResult, out: Path) -> str:
         rows11,
     )
     t11 = "\n".join(lines)
-    lines = [
-        "| UAV | x final (m) | x desired | Δx (m) | y final (m) | y desired | Δy (m) |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    rows12 = []
-    for k in F.ids:
-        d = fin[k] - des[k]
-        rows12.append([f"FY{k:02d}", fin[k, 0], des[k, 0], d[0], fin[k, 1], des[k, 1], d[1]])
-        lines.append(
-            f"| FY{k:02d} | {fin[k, 0]:.6f} | {des[k, 0]:.5f} | {d[0]:+.2e} | {fin[k, 1]:.6f} | "
-            f"{des[k, 1]:.5f} | {d[1]:+.2e} |"
-        )
-    _write_csv(
-        out / "table12.csv", ["uav", "x_m", "x_des_m", "dx_m", "y_m", "y_des_m", "dy_m"], rows12
-    )
-    t12 = "\n".join(lines)
     (out / "table11.md").write_text(t11 + "\n")
-    (out / "table12.md").write_text(t12 + "\n")
-    return t11 + "\n\nTable 12 (Cartesian):\n\n" + t12
+    return t11
 
 
-def _rho_theta_plot(res: PlanResult, path: Path, title: str) -> None:
+def _trajectory_plot(res: PlanResult, path: Path, title: str, F: Formation) -> str:
+    """Fig. 21 style ρ/θ per round on a circle (``path``), else each drone's distance to its
+    desired place and its x/y offsets per round (``path`` with ``_rho_theta`` -> ``_xy``); the
+    file name written."""
+    if F.is_circle:
+        _rho_theta_plot(res, path, title, F)
+        return path.name
+    path = path.with_name(path.name.replace("_rho_theta", "_xy"))
+    plt = _plot()
+    d = res.positions_xy - F.all_desired_xy()[None]
+    dist = np.hypot(d[..., 0], d[..., 1])
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    r = np.arange(dist.shape[0])
+    for k in F.non_reference_ids:
+        ax[0].semilogy(r, np.maximum(dist[:, k], 1e-12), label=f"FY{k:02d}")
+        ax[1].plot(res.positions_xy[:, k, 0], res.positions_xy[:, k, 1], lw=0.8)
+    des = F.all_desired_xy()
+    ax[1].plot(des[:, 0], des[:, 1], "kx", ms=5)
+    ax[0].set(xlabel="round", ylabel="distance to desired (m)", title=f"{title}: error per drone")
+    ax[1].set(xlabel="x east (m)", ylabel="y north (m)", title=f"{title}: top view, desired ×")
+    ax[1].set_aspect("equal", adjustable="datalim")
+    if F.n_drones <= 12:
+        ax[0].legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    rows = [[i, k, dist[i, k], d[i, k, 0], d[i, k, 1]] for i in r for k in F.ids]
+    _write_csv(path.with_suffix(".csv"), ["round", "uav", "distance_m", "dx_m", "dy_m"], rows)
+    return path.name
+
+
+def _rho_theta_plot(res: PlanResult, path: Path, title: str, F: Formation) -> None:
     plt = _plot()
     rho, th = xy_to_polar(res.positions_xy)
     th_des = np.array([F.desired_polar(k)[1] for k in F.ids])
@@ -131,6 +185,13 @@ def _rho_theta_plot(res: PlanResult, path: Path, title: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     t_all = time.perf_counter()
+    try:
+        F = formation_from_args(args)
+        start_spec = args.start if args.start is not None else default_start_spec(F)
+        start = start_positions(start_spec, F)
+    except ValueError as exc:
+        print(f"emcon-simhost reproduce: {exc}", file=sys.stderr)
+        return 2
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     quick = bool(args.quick)
@@ -141,11 +202,17 @@ def run(args: argparse.Namespace) -> int:
     ga = GAConfig(population=6, generations=3) if quick else GAConfig()
     if quick:
         params = dataclasses.replace(params, n_adj=10)
-    start = table9_xy()
+    paper = F == PAPER_FORMATION
+    start_name = "Table 9" if start_spec == "table9" else f"start {start_spec}"
+    spec = formation_spec(F)
+    on = "" if paper else f" --formation {spec if len(spec) <= 60 else '<file>'}"
+    if start_spec != default_start_spec(F):
+        on += f" --start {start_spec}"
     md: list[str] = [
-        "# Results: the paper's §6 regenerated",
+        "# Results: the paper's §6 regenerated"
+        + ("" if paper else f" on a {F.n_drones}-drone formation"),
         "",
-        f"Command: `emcon-simhost reproduce --out {out}{' --quick' if quick else ''}` "
+        f"Command: `emcon-simhost reproduce --out {out}{' --quick' if quick else ''}{on}` "
         f"(seed {seed}). Search: w = h = {params.w}, ΔS0 = {params.step0_m} m, "
         f"N_inter = {params.n_inter}, η_inter = {params.eta_inter}, η_outer = {params.eta_outer},"
         f" N_adj = {params.n_adj}; GA: S = {ga.population}, G = {ga.generations}, "
@@ -154,40 +221,55 @@ def run(args: argparse.Namespace) -> int:
     ]
 
     # --- Tables 11, 12 and Fig. 21 (probe, documented seed) ---------------------------------
-    best = plan(start, seed=seed, explore=PAPER_MODE, params=params, ga=ga)
+    def plan_on(st: np.ndarray, **kw: Any) -> PlanResult:
+        return plan(st, formation=F, **kw)
+
+    best = plan_on(start, seed=seed, explore=PAPER_MODE, params=params, ga=ga)
+    polar = (
+        f", max radial {best.max_radial_error_m:.3e} m (paper: 1.0e-4 m), max angular "
+        f"{best.max_angular_error_deg:.3e}° (paper: 1.3e-4°)"
+        if F.is_circle
+        else ""
+    )
     md += [
-        f"## Tables 11 and 12 (probe mode, Table 9, seed {seed})",
+        f"## {'Tables 11 and 12' if F.is_circle else 'Table 12'} (probe mode, {start_name}, "
+        f"seed {seed})",
         "",
-        f"Max error {best.max_error_m:.3e} m, max radial {best.max_radial_error_m:.3e} m "
-        f"(paper: 1.0e-4 m), max angular {best.max_angular_error_deg:.3e}° "
-        f"(paper: 1.3e-4°); plan took {best.elapsed_s:.2f} s.",
+        f"Max error {best.max_error_m:.3e} m{polar}; plan took {best.elapsed_s:.2f} s.",
         "",
-        _tables(best, out),
+        _tables(best, out, F),
         "",
     ]
     n_seeds = 3 if quick else 10
     probe_runs = [
-        plan(start, seed=s, explore=PAPER_MODE, params=params, ga=ga) for s in range(n_seeds)
+        plan_on(start, seed=s, explore=PAPER_MODE, params=params, ga=ga) for s in range(n_seeds)
     ]
-    md += [
-        f"Over seeds 0..{n_seeds - 1}: median max radial error "
+    polar = (
+        f"median max radial error "
         f"{statistics.median(r.max_radial_error_m for r in probe_runs):.3e} m (worst "
         f"{max(r.max_radial_error_m for r in probe_runs):.3e}), median max angular error "
         f"{statistics.median(r.max_angular_error_deg for r in probe_runs):.3e}° (worst "
-        f"{max(r.max_angular_error_deg for r in probe_runs):.3e}°), median max error "
+        f"{max(r.max_angular_error_deg for r in probe_runs):.3e}°), "
+        if F.is_circle
+        else ""
+    )
+    md += [
+        f"Over seeds 0..{n_seeds - 1}: {polar}median max error "
         f"{statistics.median(r.max_error_m for r in probe_runs):.3e} m.",
         "",
     ]
-    _rho_theta_plot(best, out / "fig21_rho_theta.png", "GA-IADNS probe")
-    md += ["## Fig. 21: ρ and θ per round", "", f"![Fig. 21]({pre}fig21_rho_theta.png)", ""]
+    name = _trajectory_plot(best, out / "fig21_rho_theta.png", "GA-IADNS probe", F)
+    what = "ρ and θ" if F.is_circle else "distance to the desired place"
+    md += [f"## Fig. 21: {what} per round", "", f"![Fig. 21]({pre}{name})", ""]
 
     # --- predict mode on Table 9 ------------------------------------------------------------
     pred = [
-        plan(start, seed=s, explore=PredictMode.name, params=params, ga=ga) for s in range(n_seeds)
+        plan_on(start, seed=s, explore=PredictMode.name, params=params, ga=ga)
+        for s in range(n_seeds)
     ]
     p0 = pred[0]
     md += [
-        "## Predict mode (ours), Table 9",
+        f"## Predict mode (ours), {start_name}",
         "",
         f"Seed {seed}: max error {p0.max_error_m:.3e} m after {len(p0.schedule)} rounds, "
         f"every drone within 1 mm after round {p0.first_round_within(1e-3)}, within 1e-9 m "
@@ -197,8 +279,8 @@ def run(args: argparse.Namespace) -> int:
         f"{max(r.max_error_m for r in pred):.3e} m.",
         "",
     ]
-    _rho_theta_plot(p0, out / "predict_rho_theta.png", "GA-IADNS predict")
-    md += [f"![predict]({pre}predict_rho_theta.png)", ""]
+    name = _trajectory_plot(p0, out / "predict_rho_theta.png", "GA-IADNS predict", F)
+    md += [f"![predict]({pre}{name})", ""]
 
     # --- Fig. 24-26 sensitivity ---------------------------------------------------------------
     s_vals = [6, 10] if quick else [10, 20, 30, 40]
@@ -208,7 +290,7 @@ def run(args: argparse.Namespace) -> int:
     curves_sp: dict[str, tuple[float, ...]] = {}
     for i, sv in enumerate(s_vals):
         for j, pv in enumerate(p_vals):
-            r = plan(
+            r = plan_on(
                 start,
                 seed=seed,
                 explore=PAPER_MODE,
@@ -221,7 +303,7 @@ def run(args: argparse.Namespace) -> int:
     curves_eta: dict[str, tuple[float, ...]] = {}
     for i, ei in enumerate(e_vals):
         for j, eo in enumerate(e_vals):
-            r = plan(
+            r = plan_on(
                 start,
                 seed=seed,
                 explore=PAPER_MODE,
@@ -301,12 +383,15 @@ def run(args: argparse.Namespace) -> int:
             res = []
             for s in range(n_rand):
                 st = random_start_xy(lev, 1000 * int(lev * 100) + s, F)
-                r = plan(st, seed=s, explore=mode, params=params, ga=ga)
+                r = plan_on(st, seed=s, explore=mode, params=params, ga=ga)
                 res.append(r)
                 fin = r.final_xy
                 rho, th = xy_to_polar(fin)
                 d = fin - F.all_desired_xy()
                 th_des = np.array([F.desired_polar(k)[1] for k in F.ids])
+                rho_des = np.array(
+                    [F.radius_m if F.is_circle else F.desired_polar(k)[0] for k in F.ids]
+                )
                 for k in F.non_reference_ids:
                     rows.append(
                         [
@@ -314,7 +399,7 @@ def run(args: argparse.Namespace) -> int:
                             lev,
                             s,
                             k,
-                            rho[k] - F.radius_m,
+                            rho[k] - rho_des[k],
                             float(np.degrees(wrap_pi(th[k] - th_des[k]))),
                             d[k, 0],
                             d[k, 1],
@@ -328,11 +413,13 @@ def run(args: argparse.Namespace) -> int:
             errs = [r.max_error_m for r in res]
             w1 = [r.first_round_within(1e-3) for r in res]
             w1v = [w for w in w1 if w is not None]
+            radial = angular = "n/a"
+            if F.is_circle:
+                radial = f"{statistics.median(r.max_radial_error_m for r in res):.2e}"
+                angular = f"{statistics.median(r.max_angular_error_deg for r in res):.2e}"
             stats_md.append(
                 f"| {mode} | {int(lev * 100)}% R | {len(res)} | {sum(e < 1e-3 for e in errs)} | "
-                f"{statistics.median(errs):.2e} | {max(errs):.2e} | "
-                f"{statistics.median(r.max_radial_error_m for r in res):.2e} | "
-                f"{statistics.median(r.max_angular_error_deg for r in res):.2e} | "
+                f"{statistics.median(errs):.2e} | {max(errs):.2e} | {radial} | {angular} | "
                 f"{statistics.median(w1v) if w1v else 'n/a'} |"
             )
     _write_csv(
@@ -347,9 +434,11 @@ def run(args: argparse.Namespace) -> int:
     fig.savefig(out / "fig27_fitness_box.png", dpi=90)
     plt.close(fig)
     titles = ["(a) ρ error (m)", "(b) θ error (°)", "(c) x error (m)", "(d) y error (m)"]
+    panels = range(4) if F.is_circle else range(2, 4)  # polar errors on circles only
     for mode in modes:
-        fig, axs = plt.subplots(1, 4, figsize=(14, 3.8))
-        for q in range(4):
+        fig, axs_all = plt.subplots(1, len(panels), figsize=(3.5 * len(panels), 3.8))
+        axs = dict(zip(panels, np.atleast_1d(axs_all), strict=True))
+        for q in panels:
             axs[q].boxplot(
                 [box[mode][lv][0][:, q] for lv in levels],
                 tick_labels=[f"{int(lv * 100)}%" for lv in levels],
@@ -378,7 +467,7 @@ def run(args: argparse.Namespace) -> int:
     runs = {"ga": [], "ga-iadns": []}
     for s in range(n_cmp):
         for alg in ("ga", "ga-iadns"):
-            r = plan(start, seed=s, algorithm=alg, explore=PAPER_MODE, params=params, ga=ga)
+            r = plan_on(start, seed=s, algorithm=alg, explore=PAPER_MODE, params=params, ga=ga)
             runs[alg].append(r)
             cmp_rows.append(
                 [
@@ -414,8 +503,8 @@ def run(args: argparse.Namespace) -> int:
     fig.tight_layout()
     fig.savefig(out / "fig29_ga_vs_gaiadns.png", dpi=90)
     plt.close(fig)
-    _rho_theta_plot(runs["ga"][0], out / "fig30_31_ga.png", "GA")
-    _rho_theta_plot(runs["ga-iadns"][0], out / "fig30_31_gaiadns.png", "GA-IADNS")
+    name_ga = _trajectory_plot(runs["ga"][0], out / "fig30_31_ga.png", "GA", F)
+    name_gi = _trajectory_plot(runs["ga-iadns"][0], out / "fig30_31_gaiadns.png", "GA-IADNS", F)
     cmp_md = [
         "| algorithm | seeds | median plateau generation | median max error (m) | "
         "median radial (m) | median angular (°) |",
@@ -423,11 +512,13 @@ def run(args: argparse.Namespace) -> int:
     ]
     for alg in ("ga", "ga-iadns"):
         rr = [row for row in cmp_rows if row[0] == alg]
+        radial = angular = "n/a"
+        if F.is_circle:
+            radial = f"{statistics.median(x[4] for x in rr):.2e}"
+            angular = f"{statistics.median(x[5] for x in rr):.2e}"
         cmp_md.append(
             f"| {alg} | {len(rr)} | {statistics.median(x[2] for x in rr)} | "
-            f"{statistics.median(x[3] for x in rr):.2e} | "
-            f"{statistics.median(x[4] for x in rr):.2e} | "
-            f"{statistics.median(x[5] for x in rr):.2e} |"
+            f"{statistics.median(x[3] for x in rr):.2e} | {radial} | {angular} |"
         )
     md += [
         "## Fig. 29-31: standard GA against GA-IADNS (same seeds, same S, G, grid, N_inter)",
@@ -441,9 +532,9 @@ def run(args: argparse.Namespace) -> int:
         "",
         f"![Fig. 29]({pre}fig29_ga_vs_gaiadns.png)",
         "",
-        f"![Fig. 30-31 GA]({pre}fig30_31_ga.png)",
+        f"![Fig. 30-31 GA]({pre}{name_ga})",
         "",
-        f"![Fig. 30-31 GA-IADNS]({pre}fig30_31_gaiadns.png)",
+        f"![Fig. 30-31 GA-IADNS]({pre}{name_gi})",
         "",
     ]
     md += [f"Total time of this run: {time.perf_counter() - t_all:.0f} s.", ""]

@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from protocol.formation_spec import formation_record
 from protocol.geometry import PAPER_FORMATION, Formation
 from protocol.ids import DEFAULT_BASE_PORT, vehicle_url
 
@@ -173,7 +174,7 @@ class MissionConfig:
             "vehicle_host": n.vehicle_host,
             "plan_generations": p.generations,
             "plan_population": p.population,
-            "formation": {"radius_m": self.formation.radius_m, "n_circle": self.formation.n_circle},
+            "formation": formation_record(self.formation),
             "resend_after_s": self.conductor.resend_after_s,
             **config_values(self.faults.faults),
         }

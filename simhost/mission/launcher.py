@@ -13,6 +13,7 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import IO, Any
 
+from protocol.formation_spec import formation_spec
 from protocol.geometry import PAPER_FORMATION, Formation
 from simhost.events import EventLog
 
@@ -31,7 +32,9 @@ def companion_command(
     """The ``emcon-companion`` command line of drone ``k`` (run as ``python -m companion.cli``).
 
     ``search`` (a :class:`companion.peje.SearchParams` as a dict) makes the companion search the
-    way the planner simulated it.
+    way the planner simulated it; ``formation`` goes as its canonical spec
+    (:func:`~protocol.formation_spec.formation_spec`: ``circle:N:R`` or inline JSON), which the
+    companion parses back to an equal formation.
     """
     cmd = [
         sys.executable,
@@ -45,10 +48,8 @@ def companion_command(
         mavlink_url,
         "--zenoh-connect",
         zenoh_connect,
-        "--formation-radius-m",
-        repr(float(formation.radius_m)),
-        "--n-circle",
-        str(formation.n_circle),
+        "--formation",
+        formation_spec(formation),
     ]
     if search:
         for flag, name in (

@@ -333,7 +333,9 @@ class Mission:
         plan, conductor = self.plan, self.conductor
         assert plan is not None and conductor is not None and self.fault_context is not None
         t = time.monotonic()
-        plans = round_plans(plan.schedule, self.n_drones, list(plan.predicted_xy[1:]))
+        plans = round_plans(
+            plan.schedule, self.n_drones, list(plan.predicted_xy[1:]), self.cfg.formation
+        )
         if not self.faults.empty:
             self.faults.install(self.fault_context)
         for rp in plans:

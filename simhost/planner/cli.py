@@ -11,15 +11,19 @@ import numpy as np
 
 from companion.explore import DEFAULT_PLAN_EXPLORE, EXPLORE_MODES, explore_mode_names
 from companion.peje.params import InvalidSearchParams, SearchParams
-from protocol.formation_spec import DEFAULT_FORMATION_SPEC, parse_formation
-from protocol.geometry import PAPER_FORMATION, Formation
+from protocol.formation_cli import add_formation_arguments, formation_from_args
+from protocol.geometry import Formation
 from simhost.planner.encoding import gene_table
 from simhost.planner.ga import OBJECTIVES, GAConfig
 from simhost.planner.plan import ALGORITHMS, DEFAULT_GA_STEP_M, PlanResult, plan
-from simhost.planner.starts import InvalidStart, start_positions
+from simhost.planner.starts import (
+    DEFAULT_RANDOM_START,
+    InvalidStart,
+    default_start_spec,
+    start_positions,
+)
 
-#: The start of ``plan`` on a formation other than the paper's when ``--start`` is not given.
-DEFAULT_RANDOM_START = "random:0.1:0"
+__all__ = ["DEFAULT_RANDOM_START", "add_arguments", "add_search_arguments", "run"]
 
 _D = SearchParams()
 _G = GAConfig()
@@ -41,31 +45,7 @@ def add_search_arguments(parser: argparse.ArgumentParser) -> None:
     a("--grid-h", type=int, default=_D.h, help="h, grid divisions north (even)")
     a("--step0", type=float, default=_D.step0_m, help="ΔS0, initial grid spacing (m)")
     a("--ga-step", type=float, default=DEFAULT_GA_STEP_M, help="fixed step of the GA baseline (m)")
-    a(
-        "--formation",
-        default=None,
-        help=f"circle:N:R (N drones in all, radius R m) | <file.json> | inline JSON "
-        f'{{"desired_xy": [[x, y], ...]}} (default {DEFAULT_FORMATION_SPEC})',
-    )
-    a("--radius", type=float, default=None, help="formation radius R (m): circle:<n+1>:R")
-    a("--n-circle", type=int, default=None, help="drones on the circle: circle:<n+1>:R")
-
-
-def formation_from_args(args: argparse.Namespace) -> Formation:
-    """``--formation SPEC``, or the circle of ``--radius`` / ``--n-circle`` (defaults 100 m and 9:
-    ``circle:10:100``); giving both forms is an error."""
-    radius = getattr(args, "radius", None)
-    n_circle = getattr(args, "n_circle", None)
-    spec = getattr(args, "formation", None)
-    if spec is not None:
-        if radius is not None or n_circle is not None:
-            raise ValueError("give --formation or --radius/--n-circle (a circle), not both")
-        return parse_formation(spec)
-    if radius is None and n_circle is None:
-        return parse_formation(DEFAULT_FORMATION_SPEC)
-    r = 100.0 if radius is None else radius
-    n = 9 if n_circle is None else n_circle
-    return parse_formation(f"circle:{n + 1}:{r!r}")
+    add_formation_arguments(parser)
 
 
 def search_from_args(args: argparse.Namespace) -> tuple[SearchParams, GAConfig, Formation]:
@@ -117,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         params, ga, formation = search_from_args(args)
         if args.start is None:
-            args.start = "table9" if formation == PAPER_FORMATION else DEFAULT_RANDOM_START
+            args.start = default_start_spec(formation)
         start = start_positions(args.start, formation)
     except (InvalidSearchParams, InvalidStart, ValueError) as exc:
         print(f"emcon-simhost plan: {exc}", file=sys.stderr)

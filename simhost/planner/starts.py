@@ -39,6 +39,16 @@ TABLE9_POLAR_DEG: tuple[tuple[float, float], ...] = (
 )
 
 
+#: The start on a formation other than the paper's when ``--start`` is not given.
+DEFAULT_RANDOM_START = "random:0.1:0"
+
+
+def default_start_spec(formation: Formation) -> str:
+    """``table9`` on the paper's formation, else :data:`DEFAULT_RANDOM_START` (every CLI's
+    default ``--start``)."""
+    return "table9" if formation == PAPER_FORMATION else DEFAULT_RANDOM_START
+
+
 class InvalidStart(ValueError):
     """A start specification that cannot be used (names the spec, the entry and why)."""
 
