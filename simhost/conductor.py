@@ -48,6 +48,9 @@ from simhost.sensor_service import PutFn, SensorService
 if TYPE_CHECKING:
     from simhost.vehicle.personality import Personality
 
+#: Vehicles prepared at once by :meth:`Conductor.prepare_vehicles` (threads waiting for acks).
+PREPARE_WORKERS = 32
+
 NOT_READY_STATES = frozenset({"starting", "waiting_vehicle", "waiting_guided", "stopped"})
 
 AnnounceFilter = Callable[[bytes, PutFn], None]
@@ -167,6 +170,23 @@ def score_identification(
         made += 1
         right += int(truth == emitter)
     return made, right
+
+
+def run_parallel(
+    fn: Callable[[int, Any], None], items: Sequence[tuple[int, Any]], max_workers: int
+) -> None:
+    """``fn(k, item)`` for every ``(k, item)`` on up to ``max_workers`` threads; waits for all,
+    then raises the exception of the first failed ``k`` in ``items`` order (if any)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    if not items:
+        return
+    with ThreadPoolExecutor(min(max_workers, len(items)), thread_name_prefix="prepare") as pool:
+        futures = [pool.submit(fn, k, item) for k, item in items]
+    for fut in futures:
+        exc = fut.exception()
+        if exc is not None:
+            raise exc
 
 
 # ---- the live conductor ------------------------------------------------------------------------
@@ -383,7 +403,8 @@ class Conductor:
             )
             link.start()
             self._links[k] = link
-        for k, link in sorted(self._links.items()):
+
+        def prepare(k: int, link: MavlinkLink) -> None:
             link.wait_vehicle(timeout_s)
             for step in steps:
                 result = step.run(link)
@@ -392,6 +413,10 @@ class Conductor:
                         f"vehicle FY{k:02d} refused {step.what}: COMMAND_ACK {result}"
                     )
             self.events.log("vehicle_ready", uav=k, altitude_m=altitude_m)
+
+        # Every vehicle at once: each step waits for its COMMAND_ACK, so one at a time took
+        # 0.3 s per vehicle (15 s for 50); the first failure (in drone order) is raised.
+        run_parallel(prepare, sorted(self._links.items()), PREPARE_WORKERS)
         deadline = self._clock() + timeout_s
         for k, v in sorted(self.vehicles.items()):
             while abs(v.altitude_m - altitude_m) > 0.05:

@@ -35,6 +35,7 @@ from simhost.mission import (
     SensorConfig,
     run_mission,
 )
+from simhost.mission.resources import default_companion_timeout_s
 from simhost.planner.starts import default_start_spec, start_positions
 
 
@@ -82,7 +83,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--router", metavar="ENDPOINT", help="use an external router instead")
     p.add_argument("--altitude-m", type=float, default=10.0)
     p.add_argument("--round-timeout-s", type=float, default=10.0)
-    p.add_argument("--companion-timeout-s", type=float, default=30.0)
+    p.add_argument(
+        "--companion-timeout-s",
+        type=float,
+        default=None,
+        help="wait this long for the companions to come up [max(30, 0.6 N) s]",
+    )
     p.add_argument(
         "--companion-arg",
         action="append",
@@ -137,7 +143,11 @@ def config_from_args(args: argparse.Namespace) -> MissionConfig:
         companions=CompanionsConfig(
             spawn=not args.no_spawn,
             extra_args=tuple(args.companion_arg),
-            timeout_s=args.companion_timeout_s,
+            timeout_s=(
+                args.companion_timeout_s
+                if args.companion_timeout_s is not None
+                else default_companion_timeout_s(formation.n_drones)
+            ),
         ),
         fleet=FleetConfig(dynamics=args.dynamics, altitude_m=args.altitude_m),
         conductor=ConductorConfig(

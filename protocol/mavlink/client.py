@@ -360,9 +360,16 @@ class MavlinkLink(CommandHelpers):
 
     def _read(self, sock: socket.socket, parser: FrameParser) -> None:
         udp_in = self.url.scheme == "udpin"
+        # poll, not select: a simhost with hundreds of vehicles has file descriptors >= 1024,
+        # which select() refuses (ValueError), and the link would never read.
+        poller = select.poll()
+        try:
+            poller.register(sock, select.POLLIN)
+        except (OSError, ValueError):
+            return
         while not self._stop.is_set() and self._sock is sock:
             try:
-                r, _, _ = select.select([sock], [], [], 0.2)
+                r = poller.poll(200)
             except (OSError, ValueError):
                 return
             if not r:
@@ -479,7 +486,9 @@ class MavlinkLink(CommandHelpers):
                     self._count("heartbeats_sent")
                 next_hb = now + hb_period
             elif not self._link_up:
-                next_hb = now
+                # Not now (that spun this loop at 40 % of a core while the vehicle was away):
+                # a (re)connect sets _wake_tx, which sends the heartbeat at once.
+                next_hb = now + hb_period
             rate = self._stream_rate_hz
             target = self._target
             if rate > 0 and now >= next_tgt:

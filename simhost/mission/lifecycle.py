@@ -36,6 +36,7 @@ from simhost.mission.config import MissionConfig, MissionError
 from simhost.mission.launcher import CompanionLauncher, companion_command
 from simhost.mission.network import open_zenoh
 from simhost.mission.planning import MissionPlan, make_plan
+from simhost.mission.resources import raise_open_files_limit, vehicle_step_timeout_s
 
 
 class Mission:
@@ -105,6 +106,7 @@ class Mission:
 
         cfg, out, stack = self.cfg, self.out, self._stack
         out.mkdir(parents=True, exist_ok=True)
+        raise_open_files_limit(self.n_drones)  # ~8 per drone (simhost.mission.resources)
         self.events = events = EventLog(out / "events.jsonl", run=cfg.network.run)
         stack.callback(events.close)
         stack.callback(lambda: events.log("mission_end", rounds=len(self.results)))
@@ -300,7 +302,10 @@ class Mission:
         t = time.monotonic()
         urls = {k: cfg.network.vehicle_url(k) for k in range(n)}
         conductor.prepare_vehicles(
-            urls, altitude_m=cfg.fleet.altitude_m, signing_key=self.signing_key
+            urls,
+            altitude_m=cfg.fleet.altitude_m,
+            signing_key=self.signing_key,
+            timeout_s=vehicle_step_timeout_s(n),
         )
         self.timings["prepare_vehicles_s"] = time.monotonic() - t
         self.say(f"vehicles armed, GUIDED, at {cfg.fleet.altitude_m:g} m")
