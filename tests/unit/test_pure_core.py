@@ -31,6 +31,7 @@ PURE_MODULES = (
     "protocol.geometry",
     "protocol.conditioning",
     "protocol.formation_spec",
+    "protocol.formation_cli",
     "protocol.ids",
     "protocol.errors",
     "protocol.autopilot_modes",
