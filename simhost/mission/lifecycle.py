@@ -13,7 +13,8 @@ or ``Mission(cfg, progress).run()`` (:func:`run_mission`). Everything set up is 
 companions, conductor, sensor, fleet, Zenoh session, router process, tlog, event log) also when
 set-up fails half-way. Outputs in ``cfg.out_dir``: ``report.json``, ``report.md``,
 ``trajectories.png``, ``fitness.png``, ``mission.tlog``, ``events.jsonl`` and ``companion-K.log``
-(each companion's stderr).
+(each companion's stderr); a ``--no-spawn`` mission writes ``companions.json`` instead (each
+companion's command line, :func:`write_companion_args`) before it waits for them.
 """
 
 from __future__ import annotations
@@ -267,6 +268,8 @@ class Mission:
             self.companions.reset_logs(ids)
             for k in ids:
                 self.companions.spawn(k)
+        else:
+            write_companion_args(self.out / COMPANIONS_FILE, self._companion_command, self.n_drones)
 
     def _fault_context(self) -> FaultContext:
         cfg, plan = self.cfg, self.plan
@@ -395,6 +398,34 @@ def run_mission(
 ) -> dict[str, Any]:
     """Run one live mission; returns the report dict (also written to ``cfg.out_dir``)."""
     return Mission(cfg, progress).run()
+
+
+COMPANIONS_FILE = "companions.json"
+
+
+def write_companion_args(path: Path, command: Callable[[int], list[str]], n_drones: int) -> None:
+    """``companions.json`` of a ``--no-spawn`` mission: what each companion computer must run.
+
+    ``{"companions": {"K": {"args": [...], "mavlink": URL, "zenoh_connect": ENDPOINT}}}``:
+    ``emcon-companion`` + ``args`` + ``--mavlink URL --zenoh-connect ENDPOINT``, where ``args``
+    carry the drone number, run, formation spec, search parameters and signing key file, and
+    the two endpoints are the simhost's own view (its ``--vehicle-host`` and router endpoint):
+    a companion on another host replaces them by how it reaches the simhost (docs/deploy.md).
+    Written atomically (a companion launcher may poll for it)."""
+    import json
+
+    out: dict[str, Any] = {}
+    for k in range(n_drones):
+        cmd = command(k)[3:]  # drop "python -m companion.cli"
+        ep: dict[str, str] = {}
+        for flag, key in (("--mavlink", "mavlink"), ("--zenoh-connect", "zenoh_connect")):
+            i = cmd.index(flag)
+            ep[key] = cmd[i + 1]
+            del cmd[i : i + 2]
+        out[str(k)] = {"args": cmd, **ep}
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps({"companions": out}, indent=1) + "\n")
+    tmp.replace(path)
 
 
 def tlog_setpoints(path: Path) -> dict[int, int]:

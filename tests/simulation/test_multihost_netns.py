@@ -1,0 +1,222 @@
+"""Several hosts: every companion on a "companion computer" of its own (a network namespace),
+the simhost (router, vehicles, sensor, conductor) on another, over a lossy, slow network.
+
+Topology (:mod:`tests.support.netns`, built and removed by the test): a bridge in the simhost
+namespace joins one veth pair per companion namespace; nftables in each companion namespace drop
+5 % of the packets it sends and 5 % of those it receives (``numgen random mod 100 < 5 drop``);
+the companions reach the simhost's Zenoh router and vehicle ports only through
+:mod:`tests.support.delay_relay` in the simhost namespace, which holds every byte 20 ms in each
+direction (the kernel here has no netem). The simhost runs ``emcon-simhost mission --no-spawn``
+(10 drones, 10 rounds, predict) and writes ``companions.json``; each companion computer runs the
+command line it names with its own ``--mavlink`` / ``--zenoh-connect`` (the simhost's bridge
+address), as on real hosts (docs/deploy.md).
+
+Checks: the mission completes, every receiver reports ``done`` in every round and the live
+positions equal the plan within float32 in every round; the loss rules really dropped packets
+and the relay really carried the traffic; teardown leaves no namespace (also when the set-up or
+the test fails). Needs root (CI runs as root); skips with the reason elsewhere. What delay and
+loss do to the round time: ``benchmarks/netns_mission.py`` (figures in docs/deploy.md).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import IO, Any
+
+import pytest
+
+from tests.support import netns
+
+pytestmark = pytest.mark.simulation
+
+ROOT = Path(__file__).resolve().parents[2]
+FLOAT32_M = 1e-5
+N_DRONES = 10
+ROUNDS = 10
+DELAY_MS = 20.0
+LOSS_PERCENT = 5.0
+ZENOH_PORT = 17447  # inside the run's own simhost namespace: nothing else listens there
+BASE_PORT = 25760
+
+
+@pytest.fixture
+def hosts() -> Iterator[netns.Hosts]:
+    why = netns.unavailable()
+    if why:
+        pytest.skip(f"namespaced multi-host mission: {why}")
+    h = netns.Hosts(N_DRONES, loss_percent=LOSS_PERCENT)
+    with h:
+        yield h
+    assert netns.existing_namespaces(h.prefix) == [], "a namespace outlived the test"
+    assert netns.any_links(h.prefix) == []
+
+
+class Processes:
+    """Child processes started by the test, ended (SIGTERM, then SIGKILL) by pid."""
+
+    def __init__(self) -> None:
+        self.procs: list[subprocess.Popen[bytes]] = []
+        self.logs: list[IO[bytes]] = []
+
+    def start(self, cmd: list[str], log: Path, **kw: Any) -> subprocess.Popen[bytes]:
+        fh = log.open("wb")
+        self.logs.append(fh)
+        p = subprocess.Popen(cmd, stdout=kw.pop("stdout", fh), stderr=fh, cwd=ROOT, **kw)
+        self.procs.append(p)
+        return p
+
+    def close(self) -> None:
+        for p in self.procs:
+            if p.poll() is None:
+                p.terminate()
+        for p in self.procs:
+            try:
+                p.wait(5.0)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(5.0)
+        for fh in self.logs:
+            fh.close()
+
+
+def run_namespaced_mission(
+    hosts: netns.Hosts, out: Path, delay_ms: float, extra: tuple[str, ...] = ()
+) -> dict[str, Any]:
+    """The --no-spawn mission in the simhost namespace, the relay, one companion per companion
+    namespace; returns the report with ``_relay`` (its counters) and ``_dropped`` (nft)."""
+    out.mkdir(parents=True, exist_ok=True)
+    sim = hosts.exec_prefix(hosts.simhost)
+    ip = netns.SIMHOST_IP
+    procs = Processes()
+    try:
+        routes = [f"{ip}:{ZENOH_PORT}=127.0.0.1:{ZENOH_PORT}"] + [
+            f"{ip}:{BASE_PORT + 10 * k}=127.0.0.1:{BASE_PORT + 10 * k}" for k in range(N_DRONES)
+        ]
+        relay = procs.start(
+            [
+                *sim,
+                sys.executable,
+                "-m",
+                "tests.support.delay_relay",
+                "--delay-ms",
+                str(delay_ms),
+                *routes,
+            ],
+            out / "relay.log",
+            stdout=subprocess.PIPE,
+        )
+        assert relay.stdout is not None
+        assert relay.stdout.readline().strip() == b"ready", "relay did not start"
+        mission = procs.start(
+            [
+                *sim,
+                sys.executable,
+                "-m",
+                "simhost.cli",
+                "mission",
+                "--no-spawn",
+                "--quiet",
+                "--formation",
+                f"circle:{N_DRONES}:100",
+                "--rounds",
+                str(ROUNDS),
+                "--seed",
+                "3",
+                "--zenoh-listen",
+                f"tcp/127.0.0.1:{ZENOH_PORT}",
+                "--base-port",
+                str(BASE_PORT),
+                "--out",
+                str(out / "mission"),
+                "--companion-timeout-s",
+                "90",
+                *extra,
+            ],
+            out / "mission.log",
+        )
+        spec = out / "mission" / "companions.json"
+        deadline = time.monotonic() + 60.0
+        while not spec.exists():
+            assert mission.poll() is None, (out / "mission.log").read_text()
+            assert time.monotonic() < deadline, "no companions.json from the mission"
+            time.sleep(0.1)
+        companions = json.loads(spec.read_text())["companions"]
+        assert sorted(companions, key=int) == [str(k) for k in range(N_DRONES)]
+        for k in range(N_DRONES):
+            c = companions[str(k)]
+            port = int(c["mavlink"].rsplit(":", 1)[1])  # the simhost's view: 127.0.0.1
+            zport = int(c["zenoh_connect"].rsplit(":", 1)[1])
+            procs.start(
+                [*hosts.exec_prefix(hosts.companion(k)), sys.executable, "-m", "companion.cli"]
+                + c["args"]
+                + ["--mavlink", f"tcp:{ip}:{port}", "--zenoh-connect", f"tcp/{ip}:{zport}"],
+                out / f"companion-{k}.log",
+            )
+        rc = mission.wait(timeout=240)
+        assert rc == 0, (out / "mission.log").read_text()[-3000:]
+        dropped = hosts.dropped()
+    finally:
+        procs.close()
+    rep = json.loads((out / "mission" / "report.json").read_text())
+    relay_out = (out / "relay.log").read_text()
+    rep["_relay"] = next(
+        (json.loads(line) for line in relay_out.splitlines() if line.startswith("{")), {}
+    )
+    rep["_dropped"] = dropped
+    return rep
+
+
+def test_companions_on_separate_hosts_over_a_lossy_slow_network(
+    hosts: netns.Hosts, tmp_path: Path
+) -> None:
+    rep = run_namespaced_mission(hosts, tmp_path, DELAY_MS)
+    assert rep["complete"] is True and len(rep["rounds"]) == ROUNDS
+    assert rep["summary"]["late_reports"] == 0
+    for r in rep["rounds"]:
+        assert r["max_live_vs_planned_m"] <= FLOAT32_M, r["round"]
+        assert set(r["states"].values()) == {"done"}, r["states"]
+        assert sorted(int(k) for k in r["states"]) == r["receivers"]
+    for (x, y), (px, py) in zip(rep["live_final_xy"], rep["planned_final_xy"], strict=True):
+        assert math.hypot(x - px, y - py) <= FLOAT32_M
+    # the network was what it claims: lossy (every companion host dropped packets) and every
+    # companion's Zenoh and MAVLink connection went through the delaying relay
+    assert all(v > 0 for v in rep["_dropped"].values()), rep["_dropped"]
+    relay = rep["_relay"]
+    assert relay.get("connections", 0) >= 2 * N_DRONES, relay
+    assert relay.get("bytes_to_target", 0) > 0 and relay.get("bytes_to_client", 0) > 0
+    walls = [r["wall_s"] for r in rep["rounds"]]
+    print(
+        f"\nnamespaced mission ({DELAY_MS:g} ms one-way, {LOSS_PERCENT:g} % loss): round wall "
+        f"mean {sum(walls) / len(walls):.3f} s, max {max(walls):.3f} s; resends "
+        f"{rep['summary'].get('resends')}; dropped {sum(rep['_dropped'].values())} packets"
+    )
+
+
+def test_teardown_removes_every_namespace_even_when_setup_fails() -> None:
+    why = netns.unavailable()
+    if why:
+        pytest.skip(f"namespaced hosts: {why}")
+    h = netns.Hosts(2, loss_percent=5.0)
+    with contextlib.suppress(RuntimeError), h:
+        assert len(netns.existing_namespaces(h.prefix)) == 3
+        sleeper = subprocess.Popen([*h.exec_prefix(h.companion(1)), "sleep", "60"])
+        deadline = time.monotonic() + 5.0
+        while h.pids(h.companion(1)) != [sleeper.pid] and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert h.pids(h.companion(1)) == [sleeper.pid]
+        raise RuntimeError("the test fails half-way")
+    assert sleeper.wait(5.0) != 0  # ended by the teardown
+    assert netns.existing_namespaces(h.prefix) == [] and netns.any_links(h.prefix) == []
+    # a build that fails half-way (companion 1's address is refused) also leaves nothing behind
+    bad = netns.Hosts(3)
+    bad.companion_ip = lambda k: f"10.77.0.{300 if k == 1 else 10 + k}"  # type: ignore[method-assign]
+    with pytest.raises(netns.NetnsError, match=r"10\.77\.0\.300"), bad:
+        pass
+    assert netns.existing_namespaces(bad.prefix) == []
