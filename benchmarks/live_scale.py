@@ -141,7 +141,7 @@ def run_live(n: int, rounds: int, seed: int, out: Path, sample_s: float) -> dict
         raise RuntimeError(f"{spec}: mission exit {proc.returncode}\n{stdout!r}\n{stderr!r}")
     rep = json.loads(rep_path.read_text())
     rss_c, pss_c = sampler.of("companion")
-    rss_s, pss_s = sampler.of("simhost")
+    rss_s, _ = sampler.of("simhost")
     walls = [r["wall_s"] for r in rep["rounds"]]
     t = rep["timings"]
     return {
