@@ -21,29 +21,24 @@ loss do to the round time: ``benchmarks/netns_mission.py`` (figures in docs/depl
 from __future__ import annotations
 
 import contextlib
-import json
 import math
 import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import IO, Any
 
 import pytest
 
 from tests.support import netns
+from tests.support.multihost import run_namespaced_mission
 
 pytestmark = pytest.mark.simulation
 
-ROOT = Path(__file__).resolve().parents[2]
 FLOAT32_M = 1e-5
 N_DRONES = 10
 ROUNDS = 10
 DELAY_MS = 20.0
 LOSS_PERCENT = 5.0
-ZENOH_PORT = 17447  # inside the run's own simhost namespace: nothing else listens there
-BASE_PORT = 25760
 
 
 @pytest.fixture
@@ -58,125 +53,10 @@ def hosts() -> Iterator[netns.Hosts]:
     assert netns.any_links(h.prefix) == []
 
 
-class Processes:
-    """Child processes started by the test, ended (SIGTERM, then SIGKILL) by pid."""
-
-    def __init__(self) -> None:
-        self.procs: list[subprocess.Popen[bytes]] = []
-        self.logs: list[IO[bytes]] = []
-
-    def start(self, cmd: list[str], log: Path, **kw: Any) -> subprocess.Popen[bytes]:
-        fh = log.open("wb")
-        self.logs.append(fh)
-        p = subprocess.Popen(cmd, stdout=kw.pop("stdout", fh), stderr=fh, cwd=ROOT, **kw)
-        self.procs.append(p)
-        return p
-
-    def close(self) -> None:
-        for p in self.procs:
-            if p.poll() is None:
-                p.terminate()
-        for p in self.procs:
-            try:
-                p.wait(5.0)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(5.0)
-        for fh in self.logs:
-            fh.close()
-
-
-def run_namespaced_mission(
-    hosts: netns.Hosts, out: Path, delay_ms: float, extra: tuple[str, ...] = ()
-) -> dict[str, Any]:
-    """The --no-spawn mission in the simhost namespace, the relay, one companion per companion
-    namespace; returns the report with ``_relay`` (its counters) and ``_dropped`` (nft)."""
-    out.mkdir(parents=True, exist_ok=True)
-    sim = hosts.exec_prefix(hosts.simhost)
-    ip = netns.SIMHOST_IP
-    procs = Processes()
-    try:
-        routes = [f"{ip}:{ZENOH_PORT}=127.0.0.1:{ZENOH_PORT}"] + [
-            f"{ip}:{BASE_PORT + 10 * k}=127.0.0.1:{BASE_PORT + 10 * k}" for k in range(N_DRONES)
-        ]
-        relay = procs.start(
-            [
-                *sim,
-                sys.executable,
-                "-m",
-                "tests.support.delay_relay",
-                "--delay-ms",
-                str(delay_ms),
-                *routes,
-            ],
-            out / "relay.log",
-            stdout=subprocess.PIPE,
-        )
-        assert relay.stdout is not None
-        assert relay.stdout.readline().strip() == b"ready", "relay did not start"
-        mission = procs.start(
-            [
-                *sim,
-                sys.executable,
-                "-m",
-                "simhost.cli",
-                "mission",
-                "--no-spawn",
-                "--quiet",
-                "--formation",
-                f"circle:{N_DRONES}:100",
-                "--rounds",
-                str(ROUNDS),
-                "--seed",
-                "3",
-                "--zenoh-listen",
-                f"tcp/127.0.0.1:{ZENOH_PORT}",
-                "--base-port",
-                str(BASE_PORT),
-                "--out",
-                str(out / "mission"),
-                "--companion-timeout-s",
-                "90",
-                *extra,
-            ],
-            out / "mission.log",
-        )
-        spec = out / "mission" / "companions.json"
-        deadline = time.monotonic() + 60.0
-        while not spec.exists():
-            assert mission.poll() is None, (out / "mission.log").read_text()
-            assert time.monotonic() < deadline, "no companions.json from the mission"
-            time.sleep(0.1)
-        companions = json.loads(spec.read_text())["companions"]
-        assert sorted(companions, key=int) == [str(k) for k in range(N_DRONES)]
-        for k in range(N_DRONES):
-            c = companions[str(k)]
-            port = int(c["mavlink"].rsplit(":", 1)[1])  # the simhost's view: 127.0.0.1
-            zport = int(c["zenoh_connect"].rsplit(":", 1)[1])
-            procs.start(
-                [*hosts.exec_prefix(hosts.companion(k)), sys.executable, "-m", "companion.cli"]
-                + c["args"]
-                + ["--mavlink", f"tcp:{ip}:{port}", "--zenoh-connect", f"tcp/{ip}:{zport}"],
-                out / f"companion-{k}.log",
-            )
-        rc = mission.wait(timeout=240)
-        assert rc == 0, (out / "mission.log").read_text()[-3000:]
-        dropped = hosts.dropped()
-    finally:
-        procs.close()
-    rep = json.loads((out / "mission" / "report.json").read_text())
-    relay_out = (out / "relay.log").read_text()
-    rep["_relay"] = next(
-        (json.loads(line) for line in relay_out.splitlines() if line.startswith("{")), {}
-    )
-    rep["_dropped"] = dropped
-    return rep
-
-
 def test_companions_on_separate_hosts_over_a_lossy_slow_network(
     hosts: netns.Hosts, tmp_path: Path
 ) -> None:
-    rep = run_namespaced_mission(hosts, tmp_path, DELAY_MS)
+    rep = run_namespaced_mission(hosts, tmp_path, delay_ms=DELAY_MS, rounds=ROUNDS)
     assert rep["complete"] is True and len(rep["rounds"]) == ROUNDS
     assert rep["summary"]["late_reports"] == 0
     for r in rep["rounds"]:

@@ -149,6 +149,8 @@ class Hosts:
     def dropped(self) -> dict[str, int]:
         """Packets the loss rules dropped, per companion namespace (nft counters)."""
         out: dict[str, int] = {}
+        if self.loss_percent <= 0:
+            return {self.companion(k): 0 for k in range(self.n_companions)}
         for k in range(self.n_companions):
             text = self._ns(self.companion(k), "nft", "list", "table", "inet", "emcloss")
             out[self.companion(k)] = sum(
