@@ -20,9 +20,12 @@ import sys
 import time
 
 from companion.explore import DEFAULT_MISSION_EXPLORE, explore_mode_names
+from companion.peje.params import SearchParams
 from protocol.formation_cli import add_formation_arguments, formation_from_args
+from protocol.geometry import Formation
 from protocol.ids import DEFAULT_BASE_PORT
 from simhost import faults
+from simhost.faults import FaultSet
 from simhost.mission import (
     CompanionsConfig,
     ConductorConfig,
@@ -33,6 +36,7 @@ from simhost.mission import (
     NetworkConfig,
     PlanConfig,
     SensorConfig,
+    load_schedule,
     run_mission,
 )
 from simhost.mission.resources import default_companion_timeout_s
@@ -123,6 +127,20 @@ def config_from_args(args: argparse.Namespace) -> MissionConfig:
     formation = formation_from_args(args)
     start = args.start if args.start is not None else default_start_spec(formation)
     start_positions(start, formation)  # a bad start file fails here, before anything starts
+    cfg = _config(args, formation, start)
+    # Fault specs against the formation's size and the schedule's length, before anything starts
+    # (the mission checks them again against its plan).
+    FaultSet(cfg.faults.faults).check(formation.n_drones, _planned_rounds(cfg.plan), cfg)
+    return cfg
+
+
+def _planned_rounds(plan: PlanConfig) -> int:
+    if plan.schedule_file:
+        return len(load_schedule(plan.schedule_file))
+    return plan.rounds if plan.rounds is not None else SearchParams().n_adj
+
+
+def _config(args: argparse.Namespace, formation: Formation, start: str) -> MissionConfig:
     return MissionConfig(
         network=NetworkConfig(
             run=args.run,

@@ -24,7 +24,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from protocol.geometry import PAPER_FORMATION
+from protocol.formation_spec import parse_formation
+from protocol.geometry import PAPER_FORMATION, Formation
 from simhost.evidence import (
     FLOAT32_M,
     CaseRun,
@@ -64,7 +65,22 @@ class Case:
     args: tuple[str, ...]
     rows: tuple[str, ...]  # row kinds evaluated on this mission
     timeout_s: float = 240.0
-    n_drones: int = PAPER_FORMATION.n_drones  # the mission's formation size (vehicle ports)
+
+    @property
+    def n_drones(self) -> int:
+        """The mission's formation size (its vehicle ports): that of ``--formation`` in
+        ``args``, else the paper's ten."""
+        return case_formation(self.args).n_drones
+
+
+def case_formation(args: tuple[str, ...]) -> Formation:
+    """The formation a case's mission flies (``--formation SPEC`` or ``--formation=SPEC``)."""
+    for i, a in enumerate(args):
+        if a == "--formation" and i + 1 < len(args):
+            return parse_formation(args[i + 1])
+        if a.startswith("--formation="):
+            return parse_formation(a.split("=", 1)[1])
+    return PAPER_FORMATION
 
 
 def quick_cases(seed: int = 3) -> list[Case]:
@@ -137,7 +153,7 @@ def full_cases(seeds: tuple[int, ...] = (3, 1, 6)) -> list[Case]:
                 del args[i : i + 2]
             if "--fuzz-zenoh" in args:
                 args[args.index("--fuzz-zenoh") + 1] = "10"
-            out.append(Case(c.name, tuple(args), c.rows, n_drones=c.n_drones))
+            out.append(Case(c.name, tuple(args), c.rows))
         out.append(
             Case(
                 f"observations-heavy-s{s}",
