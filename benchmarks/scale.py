@@ -8,7 +8,14 @@ traced memory of one more run (tracemalloc), the final max error and the receive
 for a degenerate fix. The machine's load average is printed before and after: on a shared
 machine compare timings only at a low load.
 
+``--live`` then runs live missions (``benchmarks/live_scale.py``) of ``circle:N:max(100, 4N)``
+for N in ``--live-sizes`` (10, 20, 50), each with N real companion processes, and prints per N
+the wall time, vehicle preparation and companion start-up, the mean and largest round wall time,
+the total CPU time (mission and every child) and the memory of each companion (RSS and PSS) and
+of the simhost.
+
     .venv/bin/python benchmarks/scale.py [--explore predict|probe] [--runs 3] [--seed 0]
+    .venv/bin/python benchmarks/scale.py --live [--live-sizes 10 20 50] [--live-rounds 30]
 """
 
 from __future__ import annotations
@@ -41,7 +48,24 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--sizes", type=int, nargs="*", default=list(SIZES))
+    ap.add_argument("--live", action="store_true", help="also run live missions (live_scale)")
+    ap.add_argument("--live-only", action="store_true", help="only the live missions")
+    ap.add_argument("--live-sizes", type=int, nargs="*", default=[10, 20, 50])
+    ap.add_argument("--live-rounds", type=int, default=30)
+    ap.add_argument("--live-seed", type=int, default=2, help="start and planner seed (live)")
     args = ap.parse_args()
+    if not args.live_only:
+        plan_table(args)
+    if args.live or args.live_only:
+        import live_scale
+
+        sizes = [str(n) for n in args.live_sizes]
+        live_scale.main(
+            ["--sizes", *sizes, "--rounds", str(args.live_rounds), "--seed", str(args.live_seed)]
+        )
+
+
+def plan_table(args: argparse.Namespace) -> None:
     specs = [f"circle:{n}:{max(100, 2 * n)}" for n in args.sizes]
     specs += [str(p) for p in sorted(DOCS.glob("*.json"))]
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")

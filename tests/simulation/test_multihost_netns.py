@@ -21,6 +21,7 @@ loss do to the round time: ``benchmarks/netns_mission.py`` (figures in docs/depl
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import subprocess
 import time
@@ -77,6 +78,23 @@ def test_companions_on_separate_hosts_over_a_lossy_slow_network(
         f"mean {sum(walls) / len(walls):.3f} s, max {max(walls):.3f} s; resends "
         f"{rep['summary'].get('resends')}; dropped {sum(rep['_dropped'].values())} packets"
     )
+
+
+def test_secured_mission_across_hosts(hosts: netns.Hosts, tmp_path: Path) -> None:
+    # --secure-zenoh (user/password, per-companion ACL on the router) and MAVLink signing: each
+    # companion uses the config file and key the mission wrote, with its own --zenoh-connect
+    # (which replaces the config's connect endpoint, the simhost's own view).
+    rep = run_namespaced_mission(
+        hosts, tmp_path, delay_ms=DELAY_MS, rounds=6, extra=("--secure-zenoh", "--signing")
+    )
+    assert rep["config"]["secure_zenoh"] is True and rep["config"]["signing"] is True
+    assert rep["complete"] is True and rep["summary"]["late_reports"] == 0
+    assert all(r["max_live_vs_planned_m"] <= FLOAT32_M for r in rep["rounds"])
+    companions = json.loads((tmp_path / "mission" / "companions.json").read_text())["companions"]
+    for k, c in companions.items():
+        args = c["args"]
+        assert args[args.index("--zenoh-config") + 1].endswith(f"companion-{k}.json5")
+        assert "--signing-key" in args
 
 
 def test_teardown_removes_every_namespace_even_when_setup_fails() -> None:
