@@ -9,7 +9,8 @@ exactly the planner's (the lattice has emitter sets that cannot fix some drones:
 announced as neither emitter nor receiver, get no observation and stay exactly where they were);
 each companion was handed the formation's canonical spec; the report's formation record reads
 back as the formation; ``report.md`` has the polar table on the circle only. Each mission is kept
-to 12 rounds (about 15-40 s on 2 cores, depending on load).
+to 12 rounds (about 15-40 s on 2 cores, depending on load). ``circle:50:200`` (marked slow, 30
+rounds) converges to 1e-5 m with fifty companion processes.
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ FLOAT32_M = 1e-5  # float32 resolution of positions near 100 m is about 7.6e-6 m
 ROUNDS = 12
 
 
-def _mission(out: Path, spec: str, *extra: str) -> dict[str, Any]:
+def _mission(out: Path, spec: str, *extra: str, rounds: int = ROUNDS) -> dict[str, Any]:
     n = parse_formation(spec).n_drones
     cmd = [
         sys.executable,
@@ -45,7 +46,7 @@ def _mission(out: Path, spec: str, *extra: str) -> dict[str, Any]:
         "--formation",
         spec,
         "--rounds",
-        str(ROUNDS),
+        str(rounds),
         "--out",
         str(out),
         "--base-port",
@@ -65,11 +66,13 @@ def _events(out: Path) -> list[dict[str, Any]]:
     return [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
 
 
-def _check_live_equals_plan(out: Path, rep: dict[str, Any], spec: str) -> None:
+def _check_live_equals_plan(
+    out: Path, rep: dict[str, Any], spec: str, rounds: int = ROUNDS
+) -> None:
     f = parse_formation(spec)
     assert formation_from_record(rep["formation"]) == f
     assert rep["complete"] is True and rep["summary"]["late_reports"] == 0
-    assert len(rep["rounds"]) == ROUNDS
+    assert len(rep["rounds"]) == rounds
     table = gene_table(f)
     prev = np.asarray(rep["initial_xy"])
     for r in rep["rounds"]:
@@ -117,3 +120,15 @@ def test_triangle15_mission_equals_its_plan_with_held_receivers(tmp_path: Path) 
     assert "Table 11 style" not in md and "Table 12 style" in md and "| FY14 |" in md
     starts = [e for e in _events(tmp_path) if e["event"] == "round_start" and e.get("held")]
     assert [(e["round"], k) for e in starts for k in e["held"]] == held
+
+
+@pytest.mark.slow
+def test_fifty_drones_converge(tmp_path: Path) -> None:
+    # 50 vehicles, 50 companion processes on 2 cores: 35 s at load average 20 (docs/deploy.md)
+    spec = "circle:50:200"
+    rep = _mission(tmp_path, spec, "--start", "random:0.1:2", "--seed", "2", rounds=30)
+    _check_live_equals_plan(tmp_path, rep, spec, rounds=30)
+    assert rep["summary"]["final_max_error_m"] <= 1e-5
+    assert rep["rounds"][0]["max_error_m"] > 1.0  # it started well off
+    pids = [e["pid"] for e in _events(tmp_path) if e["event"] == "companion_spawned"]
+    assert len(pids) == 50 and not any(Path(f"/proc/{p}").exists() for p in pids)

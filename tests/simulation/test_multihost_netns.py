@@ -118,3 +118,11 @@ def test_teardown_removes_every_namespace_even_when_setup_fails() -> None:
     with pytest.raises(netns.NetnsError, match=r"10\.77\.0\.300"), bad:
         pass
     assert netns.existing_namespaces(bad.prefix) == []
+
+
+def test_without_root_the_reason_is_given(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(netns.os, "geteuid", lambda: 1000)
+    assert "needs root" in (netns.unavailable() or "")
+    monkeypatch.setattr(netns.os, "geteuid", lambda: 0)
+    monkeypatch.setattr(netns.shutil, "which", lambda tool: None if tool == "nft" else "/x")
+    assert "nftables" in (netns.unavailable() or "")
