@@ -130,3 +130,35 @@ def test_limits_and_timeouts_grow_with_n() -> None:
     soft, hard = resources.raise_open_files_limit(MAX_DRONES)
     assert soft == resource.getrlimit(resource.RLIMIT_NOFILE)[0]
     assert soft >= min(resources.files_needed(MAX_DRONES), hard)
+
+
+def test_companions_file_of_a_no_spawn_mission(tmp_path: Path) -> None:
+    import json
+
+    from protocol.formation_spec import formation_spec
+    from simhost.mission.launcher import companion_command
+    from simhost.mission.lifecycle import write_companion_args
+
+    f = parse_formation(str(DOCS / "triangle15.json"))
+
+    def command(k: int) -> list[str]:
+        return companion_command(
+            k,
+            run="field1",
+            mavlink_url=f"tcp:0.0.0.0:{5760 + 10 * k}",
+            zenoh_connect="tcp/0.0.0.0:7447",
+            signing_key_file=None,
+            formation=f,
+        )
+
+    path = tmp_path / "companions.json"
+    write_companion_args(path, command, f.n_drones)
+    comps = json.loads(path.read_text())["companions"]
+    assert sorted(comps, key=int) == [str(k) for k in range(15)]
+    c = comps["14"]
+    assert c["mavlink"] == "tcp:0.0.0.0:5900" and c["zenoh_connect"] == "tcp/0.0.0.0:7447"
+    assert "--mavlink" not in c["args"] and "--zenoh-connect" not in c["args"]
+    assert c["args"][c["args"].index("--uav") + 1] == "14"
+    assert parse_formation(c["args"][c["args"].index("--formation") + 1]) == f
+    assert c["args"][c["args"].index("--formation") + 1] == formation_spec(f)
+    assert not (tmp_path / "companions.tmp").exists()
