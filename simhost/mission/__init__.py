@@ -4,6 +4,7 @@
 * :mod:`.planning`: :func:`make_plan` (the schedule and its float32 prediction);
 * :mod:`.launcher`: :func:`companion_command`, :class:`CompanionLauncher`;
 * :mod:`.network`: the simhost's Zenoh session;
+* :mod:`.resources`: open-files limit and timeouts that grow with the number of drones;
 * :mod:`.lifecycle`: :class:`Mission` (set-up, ready, rounds, teardown, report) and
   :func:`run_mission`.
 """

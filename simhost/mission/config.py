@@ -112,7 +112,8 @@ class FaultsConfig:
 class PlanConfig:
     """The schedule: planned (GA-IADNS, GA, round-robin) or loaded from a file."""
 
-    start: str = "table9"  # table9 | random:<fraction>:<seed> | FILE
+    start: str | None = None  # table9 | random:<fraction>:<seed> | FILE; None: table9 on the
+    # paper's formation, random:0.1:0 on others (simhost.planner.starts.default_start_spec)
     explore: str = "predict"
     algorithm: str = "ga-iadns"
     schedule_file: str | None = None
@@ -146,8 +147,10 @@ class MissionConfig:
         from simhost.faults import config_values
 
         n, s, c, p = self.network, self.sensor, self.companions, self.plan
+        from simhost.planner.starts import default_start_spec
+
         d: dict[str, Any] = {
-            "start": p.start,
+            "start": p.start if p.start is not None else default_start_spec(self.formation),
             "explore": p.explore,
             "algorithm": p.algorithm,
             "schedule_file": p.schedule_file,

@@ -41,8 +41,11 @@ def make_plan(cfg: PlanConfig, formation: Formation = PAPER_FORMATION) -> Missio
     from companion.peje.params import SearchParams
     from simhost.planner import GAConfig, plan, simulate_mission, start_positions
     from simhost.planner.plan import DEFAULT_GA_STEP_M, search_params_for
+    from simhost.planner.starts import default_start_spec
 
-    start = start_positions(cfg.start, formation)
+    start = start_positions(
+        cfg.start if cfg.start is not None else default_start_spec(formation), formation
+    )
     params = SearchParams() if cfg.rounds is None else SearchParams(n_adj=cfg.rounds)
     info: dict[str, Any] = {"algorithm": cfg.algorithm}
     if cfg.schedule_file:
