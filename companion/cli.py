@@ -13,6 +13,10 @@ leaves the drone; docs/protocol.md "Timings")::
 
 (without ``--mission`` it waits for the one pre-mission brief on ``emcon/<run>/mission``).
 
+``--formation SPEC`` (``circle:N:R``, a JSON file or inline JSON; ``--formation-radius-m`` and
+``--n-circle`` are circle aliases) must be the mission's: ``emcon-simhost mission`` passes
+``protocol.formation_spec.formation_spec(f)``.
+
 Stops on SIGINT/SIGTERM within 2 s (sessions closed). Logs one JSON object per line on stderr.
 Exit codes: 0 stopped by signal, 2 bad arguments, 1 start-up failure.
 """
@@ -34,8 +38,8 @@ from companion.explore import explore_mode_names
 from companion.logs import LEVELS, JsonLogger
 from companion.mission_file import load_mission
 from companion.peje import SearchParams
-from companion.round_logic import DEFAULT_MAX_OFFSET_M
 from companion.slots import DEFAULT_SETTLE_S, MoveModel
+from protocol.formation_cli import add_formation_arguments, formation_from_args
 from protocol.geometry import Formation
 from protocol.mavlink import load_signing_key
 from protocol.messages import MissionBrief
@@ -76,11 +80,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--max-offset-m",
         type=float,
-        default=DEFAULT_MAX_OFFSET_M,
-        help="refuse targets farther than this from the start point (m)",
+        default=None,
+        help="refuse targets farther than this from the start point (m) [max(40, 0.4 |FY01 - "
+        "FY00|): the planner's gate]",
     )
-    p.add_argument("--formation-radius-m", type=float, default=100.0)
-    p.add_argument("--n-circle", type=int, default=9, help="drones on the circle")
+    add_formation_arguments(p, radius_flags=("--formation-radius-m",))
     p.add_argument(
         "--altitude-m",
         type=float,
@@ -187,7 +191,7 @@ def config_from_args(a: argparse.Namespace) -> CompanionConfig:
     key = load_signing_key(a.signing_key) if a.signing_key is not None else None
     if not (math.isfinite(a.clock_offset_s) and abs(a.clock_offset_s) <= 3600):
         raise ValueError(f"--clock-offset-s must be within ±3600 s, got {a.clock_offset_s}")
-    formation = Formation(radius_m=a.formation_radius_m, n_circle=a.n_circle)
+    formation = formation_from_args(a)
     search = SearchParams(
         w=a.grid_w,
         h=a.grid_h,

@@ -20,8 +20,10 @@ Hook points (fault injection, later extensions): :meth:`Conductor.add_announce_f
 :meth:`Conductor.on_round_start` / :meth:`Conductor.on_round_end` register callbacks run before a
 round is announced (outside its wall time) and after its result is made.
 
-The pure pieces (:func:`receivers_of`, :func:`round_plans`, :func:`score_identification`) are
-separate so they can be tested without sockets.
+The pure pieces (:func:`receivers_of`, :func:`round_plans`, :func:`held_receivers`,
+:func:`score_identification`) are separate so they can be tested without sockets. Receivers the
+planner holds for a degenerate emitter set (``protocol.conditioning``) are announced as neither
+emitters nor receivers: they idle, as planned.
 """
 
 from __future__ import annotations
@@ -50,6 +52,9 @@ from simhost.sensor_service import PutFn, SensorService
 
 if TYPE_CHECKING:
     from simhost.vehicle.personality import Personality
+
+#: Vehicles prepared at once by :meth:`Conductor.prepare_vehicles` (threads waiting for acks).
+PREPARE_WORKERS = 32
 
 NOT_READY_STATES = frozenset({"starting", "waiting_vehicle", "waiting_guided", "stopped"})
 
@@ -85,34 +90,59 @@ def receivers_of(emitters: Iterable[int], n_drones: int) -> tuple[int, ...]:
 
 @dataclass(frozen=True)
 class RoundPlan:
-    """One round to execute: emitters (with 0 and 1), receivers, step index, prediction."""
+    """One round to execute: emitters (with 0 and 1), receivers, step index, prediction.
+
+    ``held``: drones that neither emit nor receive because the round's emitter set cannot fix
+    them (the planner's :meth:`~simhost.planner.encoding.GeneTable.held_rows`); they are not
+    announced as receivers, get no observation and stay idle, exactly as the plan holds them."""
 
     round: int
     emitters: tuple[int, ...]
     receivers: tuple[int, ...]
     k_outer: int
     predicted_xy: np.ndarray | None = None
+    held: tuple[int, ...] = ()
+
+
+def held_receivers(emitters: Sequence[int], formation: Formation) -> tuple[int, ...]:
+    """Drones the planner holds in a round of ``emitters`` (a degenerate fix, at most two
+    emitters besides FY00 and FY01); () for emitter sets the gene table does not know."""
+    from simhost.planner.encoding import gene_table
+
+    table = gene_table(formation)
+    try:
+        code = table.code_of(tuple(emitters))
+    except ValueError:
+        return ()
+    return tuple(int(k) for k in np.nonzero(table.held_rows([code])[0])[0])
 
 
 def round_plans(
     schedule: Sequence[Sequence[int]],
     n_drones: int,
     predicted_xy: Sequence[np.ndarray] | None = None,
+    formation: Formation | None = None,
 ) -> list[RoundPlan]:
     """Turn a schedule (the emitters of each round) into round plans.
 
     ``schedule[r]`` lists round r's emitters; FY00 and FY01 are added when missing. ``predicted_xy``
-    (optional) holds the planner's positions after each round, shape (n_drones, 2) each.
+    (optional) holds the planner's positions after each round, shape (n_drones, 2) each. With
+    ``formation`` the receivers the planner holds for a degenerate fix are left out
+    (:func:`held_receivers`, ``RoundPlan.held``), so the live round is the planned one.
     """
     if predicted_xy is not None and len(predicted_xy) != len(schedule):
         raise ValueError(f"prediction has {len(predicted_xy)} rounds, the schedule {len(schedule)}")
+    if formation is not None and formation.n_drones != n_drones:
+        raise ValueError(f"formation has {formation.n_drones} drones, not {n_drones}")
     plans = []
     for r, picks in enumerate(schedule):
         em = tuple(sorted({0, 1, *(int(e) for e in picks)}))
         if any(not 0 <= e < n_drones for e in em):
             raise ValueError(f"round {r}: emitters {em} outside 0..{n_drones - 1}")
         pred = None if predicted_xy is None else np.asarray(predicted_xy[r], dtype=float)
-        plans.append(RoundPlan(r, em, receivers_of(em, n_drones), r, pred))
+        held = () if formation is None else held_receivers(em, formation)
+        recv = tuple(k for k in receivers_of(em, n_drones) if k not in held)
+        plans.append(RoundPlan(r, em, recv, r, pred, held))
     return plans
 
 
@@ -148,6 +178,23 @@ def score_identification(
     return made, right
 
 
+def run_parallel(
+    fn: Callable[[int, Any], None], items: Sequence[tuple[int, Any]], max_workers: int
+) -> None:
+    """``fn(k, item)`` for every ``(k, item)`` on up to ``max_workers`` threads; waits for all,
+    then raises the exception of the first failed ``k`` in ``items`` order (if any)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    if not items:
+        return
+    with ThreadPoolExecutor(min(max_workers, len(items)), thread_name_prefix="prepare") as pool:
+        futures = [pool.submit(fn, k, item) for k, item in items]
+    for fut in futures:
+        exc = fut.exception()
+        if exc is not None:
+            raise exc
+
+
 # ---- the live conductor ------------------------------------------------------------------------
 
 
@@ -170,6 +217,7 @@ class RoundResult:
     missed: list[int] = field(default_factory=list)
     half_moved: list[int] = field(default_factory=list)
     start_xy: np.ndarray | None = None
+    held: list[int] = field(default_factory=list)  # idle: the emitter set cannot fix them
 
 
 RoundStartHook = Callable[[RoundPlan], None]
@@ -393,7 +441,8 @@ class Conductor:
             )
             link.start()
             self._links[k] = link
-        for k, link in sorted(self._links.items()):
+
+        def prepare(k: int, link: MavlinkLink) -> None:
             link.wait_vehicle(timeout_s)
             for step in steps:
                 result = step.run(link)
@@ -402,6 +451,10 @@ class Conductor:
                         f"vehicle FY{k:02d} refused {step.what}: COMMAND_ACK {result}"
                     )
             self.events.log("vehicle_ready", uav=k, altitude_m=altitude_m)
+
+        # Every vehicle at once: each step waits for its COMMAND_ACK, so one at a time took
+        # 0.3 s per vehicle (15 s for 50); the first failure (in drone order) is raised.
+        run_parallel(prepare, sorted(self._links.items()), PREPARE_WORKERS)
         deadline = self._clock() + timeout_s
         for k, v in sorted(self.vehicles.items()):
             while abs(v.altitude_m - altitude_m) > 0.05:
@@ -442,7 +495,11 @@ class Conductor:
         self.sensor.begin_round(ann, plan.emitters)
         self._announce(encode(ann))
         self.events.log(
-            "round_start", round=plan.round, emitters=plan.emitters, receivers=plan.receivers
+            "round_start",
+            round=plan.round,
+            emitters=plan.emitters,
+            receivers=plan.receivers,
+            **({"held": plan.held} if plan.held else {}),
         )
         published = self.sensor.publish_round(plan.receivers)
         deadline = t0 + self.round_timeout_s
@@ -502,6 +559,7 @@ class Conductor:
             wall_s=self._clock() - t0,
             absent=absent,
             resends=resends,
+            held=list(plan.held),
             max_live_vs_planned_m=lvp,
             max_error_m=max_distance_m(live, desired),
             published=published,

@@ -6,6 +6,11 @@ Examples::
     emcon-simhost mission --explore probe --out out/probe
     emcon-simhost mission --no-spawn --zenoh-listen tcp/0.0.0.0:7447   # companions elsewhere
     emcon-simhost mission --timing slotted --slot-s 1.0    # silent: no announcements, no replies
+    emcon-simhost mission --formation circle:50:200 --start random:0.1:2   # 50 drones
+    emcon-simhost mission --formation docs/formations/triangle15.json     # any formation
+
+A bad ``--formation`` or ``--start`` (or fault option) exits 2 with the entry named, before any
+router, vehicle or companion starts.
 """
 
 from __future__ import annotations
@@ -16,8 +21,12 @@ import sys
 import time
 
 from companion.explore import DEFAULT_MISSION_EXPLORE, explore_mode_names
+from companion.peje.params import SearchParams
+from protocol.formation_cli import add_formation_arguments, formation_from_args
+from protocol.geometry import Formation
 from protocol.ids import DEFAULT_BASE_PORT
 from simhost import faults
+from simhost.faults import FaultSet
 from simhost.mission import (
     CompanionsConfig,
     ConductorConfig,
@@ -29,15 +38,21 @@ from simhost.mission import (
     PlanConfig,
     SensorConfig,
     TimingConfig,
+    load_schedule,
     run_mission,
 )
+from simhost.mission.resources import default_companion_timeout_s
+from simhost.planner.starts import default_start_spec, start_positions
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_formation_arguments(p)
     p.add_argument(
         "--start",
-        default="table9",
-        help="start positions: table9 | random:<fraction>:<seed> | FILE (JSON) [table9]",
+        default=None,
+        help="start positions: table9 (circle:10:100 only; its default) | "
+        "random:<fraction of |FY01-FY00|>:<seed> (default random:0.1:0 on other formations) | "
+        "FILE | inline JSON",
     )
     p.add_argument("--explore", choices=explore_mode_names(), default=DEFAULT_MISSION_EXPLORE)
     p.add_argument("--algorithm", choices=("ga-iadns", "ga", "round-robin"), default="ga-iadns")
@@ -74,7 +89,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--router", metavar="ENDPOINT", help="use an external router instead")
     p.add_argument("--altitude-m", type=float, default=10.0)
     p.add_argument("--round-timeout-s", type=float, default=10.0)
-    p.add_argument("--companion-timeout-s", type=float, default=30.0)
+    p.add_argument(
+        "--companion-timeout-s",
+        type=float,
+        default=None,
+        help="wait this long for the companions to come up [max(30, 0.6 N) s]",
+    )
     p.add_argument(
         "--companion-arg",
         action="append",
@@ -122,8 +142,27 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args: argparse.Namespace) -> MissionConfig:
-    """The mission's configuration from a parsed command line; :class:`FaultSpecError` (a
-    ValueError naming the option) for a bad fault option."""
+    """The mission's configuration from a parsed command line; a ValueError naming what was
+    wrong for a bad formation (:class:`~protocol.geometry.InvalidFormation`, naming the entry),
+    start (:class:`~simhost.planner.starts.InvalidStart`) or fault option
+    (:class:`FaultSpecError`). Nothing is opened or started here."""
+    formation = formation_from_args(args)
+    start = args.start if args.start is not None else default_start_spec(formation)
+    start_positions(start, formation)  # a bad start file fails here, before anything starts
+    cfg = _config(args, formation, start)
+    # Fault specs against the formation's size and the schedule's length, before anything starts
+    # (the mission checks them again against its plan).
+    FaultSet(cfg.faults.faults).check(formation.n_drones, _planned_rounds(cfg.plan), cfg)
+    return cfg
+
+
+def _planned_rounds(plan: PlanConfig) -> int:
+    if plan.schedule_file:
+        return len(load_schedule(plan.schedule_file))
+    return plan.rounds if plan.rounds is not None else SearchParams().n_adj
+
+
+def _config(args: argparse.Namespace, formation: Formation, start: str) -> MissionConfig:
     return MissionConfig(
         network=NetworkConfig(
             run=args.run,
@@ -144,7 +183,11 @@ def config_from_args(args: argparse.Namespace) -> MissionConfig:
         companions=CompanionsConfig(
             spawn=not args.no_spawn,
             extra_args=tuple(args.companion_arg),
-            timeout_s=args.companion_timeout_s,
+            timeout_s=(
+                args.companion_timeout_s
+                if args.companion_timeout_s is not None
+                else default_companion_timeout_s(formation.n_drones)
+            ),
         ),
         fleet=FleetConfig(dynamics=args.dynamics, altitude_m=args.altitude_m),
         conductor=ConductorConfig(
@@ -153,7 +196,7 @@ def config_from_args(args: argparse.Namespace) -> MissionConfig:
         timing=TimingConfig(mode=args.timing, slot_s=args.slot_s, guard_s=args.guard_s),
         faults=FaultsConfig(faults=faults.from_args(args), seed=args.seed),
         plan=PlanConfig(
-            start=args.start,
+            start=start,
             explore=args.explore,
             algorithm=args.algorithm,
             schedule_file=args.schedule,
@@ -162,6 +205,7 @@ def config_from_args(args: argparse.Namespace) -> MissionConfig:
             population=args.population,
             seed=args.seed,
         ),
+        formation=formation,
         out_dir=args.out,
         json_path=args.json_path,
     )
@@ -169,7 +213,7 @@ def config_from_args(args: argparse.Namespace) -> MissionConfig:
 
 def run(args: argparse.Namespace) -> int:
     try:
-        cfg = config_from_args(args)  # parses the fault options: bad ones exit 2
+        cfg = config_from_args(args)  # formation, start, fault options: bad ones exit 2
     except ValueError as exc:
         print(f"emcon-simhost mission: {exc}", file=sys.stderr)
         return 2

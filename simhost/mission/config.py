@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from protocol.formation_spec import formation_record
 from protocol.geometry import PAPER_FORMATION, Formation
 from protocol.ids import DEFAULT_BASE_PORT, vehicle_url
 
@@ -142,7 +143,8 @@ class FaultsConfig:
 class PlanConfig:
     """The schedule: planned (GA-IADNS, GA, round-robin) or loaded from a file."""
 
-    start: str = "table9"  # table9 | random:<fraction>:<seed> | FILE
+    start: str | None = None  # table9 | random:<fraction>:<seed> | FILE; None: table9 on the
+    # paper's formation, random:0.1:0 on others (simhost.planner.starts.default_start_spec)
     explore: str = "predict"
     algorithm: str = "ga-iadns"
     schedule_file: str | None = None
@@ -177,8 +179,10 @@ class MissionConfig:
         from simhost.faults import config_values
 
         n, s, c, p = self.network, self.sensor, self.companions, self.plan
+        from simhost.planner.starts import default_start_spec
+
         d: dict[str, Any] = {
-            "start": p.start,
+            "start": p.start if p.start is not None else default_start_spec(self.formation),
             "explore": p.explore,
             "algorithm": p.algorithm,
             "schedule_file": p.schedule_file,
@@ -205,7 +209,7 @@ class MissionConfig:
             "vehicle_host": n.vehicle_host,
             "plan_generations": p.generations,
             "plan_population": p.population,
-            "formation": {"radius_m": self.formation.radius_m, "n_circle": self.formation.n_circle},
+            "formation": formation_record(self.formation),
             "resend_after_s": self.conductor.resend_after_s,
             **config_values(self.faults.faults),
         }

@@ -13,7 +13,8 @@ or ``Mission(cfg, progress).run()`` (:func:`run_mission`). Everything set up is 
 companions, conductor, sensor, fleet, Zenoh session, router process, tlog, event log) also when
 set-up fails half-way. Outputs in ``cfg.out_dir``: ``report.json``, ``report.md``,
 ``trajectories.png``, ``fitness.png``, ``mission.tlog``, ``events.jsonl`` and ``companion-K.log``
-(each companion's stderr).
+(each companion's stderr); a ``--no-spawn`` mission writes ``companions.json`` instead (each
+companion's command line, :func:`write_companion_args`) before it waits for them.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ from simhost.mission.config import MissionConfig, MissionError
 from simhost.mission.launcher import CompanionLauncher, companion_command
 from simhost.mission.network import open_zenoh
 from simhost.mission.planning import MissionPlan, make_plan
+from simhost.mission.resources import raise_open_files_limit, vehicle_step_timeout_s
 
 
 class Mission:
@@ -106,6 +108,7 @@ class Mission:
 
         cfg, out, stack = self.cfg, self.out, self._stack
         out.mkdir(parents=True, exist_ok=True)
+        raise_open_files_limit(self.n_drones)  # ~8 per drone (simhost.mission.resources)
         self.events = events = EventLog(out / "events.jsonl", run=cfg.network.run)
         stack.callback(events.close)
         stack.callback(lambda: events.log("mission_end", rounds=len(self.results)))
@@ -280,6 +283,8 @@ class Mission:
             for k in ids:
                 if not self.faults.defers_spawn(k):
                     self.companions.spawn(k)
+        else:
+            write_companion_args(self.out / COMPANIONS_FILE, self._companion_command, self.n_drones)
 
     def _fault_context(self) -> FaultContext:
         cfg, plan = self.cfg, self.plan
@@ -319,7 +324,10 @@ class Mission:
         t = time.monotonic()
         urls = {k: cfg.network.vehicle_url(k) for k in range(n)}
         conductor.prepare_vehicles(
-            urls, altitude_m=cfg.fleet.altitude_m, signing_key=self.signing_key
+            urls,
+            altitude_m=cfg.fleet.altitude_m,
+            signing_key=self.signing_key,
+            timeout_s=vehicle_step_timeout_s(n),
         )
         self.timings["prepare_vehicles_s"] = time.monotonic() - t
         self.say(f"vehicles armed, GUIDED, at {cfg.fleet.altitude_m:g} m")
@@ -355,7 +363,9 @@ class Mission:
         plan, conductor = self.plan, self.conductor
         assert plan is not None and conductor is not None and self.fault_context is not None
         t = time.monotonic()
-        plans = round_plans(plan.schedule, self.n_drones, list(plan.predicted_xy[1:]))
+        plans = round_plans(
+            plan.schedule, self.n_drones, list(plan.predicted_xy[1:]), self.cfg.formation
+        )
         if not self.faults.empty:
             self.faults.install(self.fault_context)
         for rp in plans:
@@ -412,6 +422,34 @@ def run_mission(
 ) -> dict[str, Any]:
     """Run one live mission; returns the report dict (also written to ``cfg.out_dir``)."""
     return Mission(cfg, progress).run()
+
+
+COMPANIONS_FILE = "companions.json"
+
+
+def write_companion_args(path: Path, command: Callable[[int], list[str]], n_drones: int) -> None:
+    """``companions.json`` of a ``--no-spawn`` mission: what each companion computer must run.
+
+    ``{"companions": {"K": {"args": [...], "mavlink": URL, "zenoh_connect": ENDPOINT}}}``:
+    ``emcon-companion`` + ``args`` + ``--mavlink URL --zenoh-connect ENDPOINT``, where ``args``
+    carry the drone number, run, formation spec, search parameters and signing key file, and
+    the two endpoints are the simhost's own view (its ``--vehicle-host`` and router endpoint):
+    a companion on another host replaces them by how it reaches the simhost (docs/deploy.md).
+    Written atomically (a companion launcher may poll for it)."""
+    import json
+
+    out: dict[str, Any] = {}
+    for k in range(n_drones):
+        cmd = command(k)[3:]  # drop "python -m companion.cli"
+        ep: dict[str, str] = {}
+        for flag, key in (("--mavlink", "mavlink"), ("--zenoh-connect", "zenoh_connect")):
+            i = cmd.index(flag)
+            ep[key] = cmd[i + 1]
+            del cmd[i : i + 2]
+        out[str(k)] = {"args": cmd, **ep}
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps({"companions": out}, indent=1) + "\n")
+    tmp.replace(path)
 
 
 def tlog_setpoints(path: Path) -> dict[int, int]:
