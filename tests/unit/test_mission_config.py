@@ -98,13 +98,11 @@ def test_a_silent_mission_config() -> None:
     with pytest.raises(SystemExit):
         _cfg("--timing", "fast")
     # the timing faults need a silent mission, the others announced rounds
+    # (the CLI checks the fault set while it builds the config, before anything starts)
     with pytest.raises(faults.FaultSpecError, match="--timing slotted"):
-        faults.FaultSet(_cfg("--clock-offset", "3:0.2").faults.faults).check(
-            10, 30, _cfg("--clock-offset", "3:0.2")
-        )
-    silent = _cfg("--timing", "slotted", "--cut-mavlink", "3@2")
+        _cfg("--clock-offset", "3:0.2")
     with pytest.raises(faults.FaultSpecError, match="--timing announced"):
-        faults.FaultSet(silent.faults.faults).check(10, 30, silent)
+        _cfg("--timing", "slotted", "--cut-mavlink", "3@2")
     assert list(MissionConfig().to_dict()) == FLAT_KEYS  # the defaults too
 
 
