@@ -65,6 +65,7 @@ from companion.round_logic import (
 )
 from companion.slots import MoveModel, SlotExpired
 from protocol.errors import ProtocolError
+from protocol.formation_spec import formation_spec
 from protocol.geometry import Formation
 from protocol.messages import (
     BearingObservation,
@@ -143,12 +144,10 @@ class CompanionConfig:
                 raise ValueError("a mission file is for --timing slotted only")
             if self.mission.run != self.run:
                 raise ValueError(f"the mission is for run {self.mission.run!r}, not {self.run!r}")
-            m, f = self.mission, self.formation
-            if (m.radius_m, m.n_circle) != (f.radius_m, f.n_circle):
+            if self.mission.desired_formation != self.formation:
                 raise ValueError(
-                    f"the mission's formation (radius {m.radius_m:g} m, {m.n_circle} on the "
-                    f"circle) is not this companion's (--formation-radius-m {f.radius_m:g}, "
-                    f"--n-circle {f.n_circle})"
+                    f"the mission's formation ({self.mission.formation}) is not this "
+                    f"companion's (--formation {formation_spec(self.formation)})"
                 )
         if self.explore is not None:
             get_explore_mode(self.explore)  # UnknownExploreMode (a ValueError) names the known

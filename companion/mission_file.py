@@ -32,6 +32,7 @@ from typing import Any
 from companion.peje.params import SearchParams
 from companion.slots import DEFAULT_GUARD_S
 from protocol.errors import ProtocolError
+from protocol.formation_spec import formation_from_record, formation_spec
 from protocol.geometry import Formation
 from protocol.messages import MissionBrief, from_obj
 
@@ -83,13 +84,11 @@ def brief_from_obj(
     f_obj = obj.get("formation") or {}
     if not isinstance(f_obj, Mapping):
         raise MissionFileError("'formation' must be an object")
-    other = sorted(set(f_obj) - {"radius_m", "n_circle"})
-    if other:  # e.g. "desired_xy" of a general formation: not a circle, not describable here
-        raise MissionFileError(
-            f"'formation' has {other}: a silent mission's brief describes a circle formation "
-            "(radius_m, n_circle) only"
-        )
-    base_f = formation or Formation()
+    try:  # a plan's record: {"radius_m", "n_circle"} for circles, {"desired_xy"} otherwise
+        mission_f = formation_from_record(f_obj, "'formation'") if f_obj else None
+    except ValueError as exc:
+        raise MissionFileError(str(exc)) from None
+    base_f = mission_f or formation or Formation()
     s_obj = (obj.get("config") or {}).get("search") or {}
     if not isinstance(s_obj, Mapping):
         raise MissionFileError("'config.search' must be an object")
@@ -109,8 +108,7 @@ def brief_from_obj(
         run=run_name,
         explore=obj["explore"],
         schedule=rows,
-        radius_m=float(f_obj.get("radius_m", base_f.radius_m)),
-        n_circle=int(f_obj.get("n_circle", base_f.n_circle)),
+        formation=formation_spec(base_f),
         grid_w=s["w"],
         grid_h=s["h"],
         step0_m=float(s["step0_m"]),

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 from companion.peje.params import SearchParams
 from companion.round_logic import Role
+from protocol.formation_spec import formation_spec
 from protocol.geometry import Formation
 from protocol.messages import MissionBrief, RoundAnnouncement
 
@@ -165,7 +166,7 @@ class SlotMission:
             run=brief.run,
             explore=brief.explore,
             schedule=tuple(tuple(sorted(row)) for row in brief.schedule),
-            formation=Formation(radius_m=brief.radius_m, n_circle=brief.n_circle),
+            formation=brief.desired_formation,
             search=SearchParams(
                 w=brief.grid_w,
                 h=brief.grid_h,
@@ -189,8 +190,7 @@ class SlotMission:
             run=self.run,
             explore=self.explore,
             schedule=self.schedule,
-            radius_m=float(self.formation.radius_m),
-            n_circle=self.formation.n_circle,
+            formation=formation_spec(self.formation),
             grid_w=s.w,
             grid_h=s.h,
             step0_m=float(s.step0_m),

@@ -23,11 +23,14 @@ import math
 import numbers
 import operator
 from dataclasses import dataclass, field, fields
-from typing import Any, ClassVar, TypeVar
+from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
 
 from protocol.errors import ProtocolError
 from protocol.ids import REFERENCE_IDS
 from protocol.keys import MAX_UAV_ID, check_run
+
+if TYPE_CHECKING:
+    from protocol.geometry import Formation
 
 SCHEMA_VERSION = 1
 MAX_PAYLOAD_BYTES = 16 * 1024
@@ -399,11 +402,33 @@ class CompanionStatus:
         return self.state in ROUND_REPORT_STATES
 
 
+MAX_FORMATION_SPEC = 12 * 1024  # inline JSON of MAX_DRONES places fits
+
+
+def _brief_formation(spec: object) -> Formation:
+    """The formation of a brief's spec: ``circle:N:R`` or inline JSON only (a message never names
+    a file to read); :class:`ProtocolError` naming the entry otherwise."""
+    from protocol.formation_spec import formation_from_json_text, parse_circle
+    from protocol.geometry import InvalidFormation
+
+    text = _text("formation", spec, MAX_FORMATION_SPEC)
+    try:
+        if text.startswith("circle:"):
+            return parse_circle(text)
+        if text.lstrip().startswith("{"):
+            return formation_from_json_text(text, "formation")
+    except InvalidFormation as exc:
+        raise ProtocolError("formation", str(exc), getattr(exc, "entry", None)) from None
+    raise ProtocolError("formation", "must be circle:N:R or inline JSON", text[:64])
+
+
 @dataclass(frozen=True)
 class MissionBrief:
     """A silent mission (``--timing slotted``), given to every companion once before the silence:
     the run, the explore mode, the schedule (emitters of each slot, FY00 and FY01 included), the
-    formation (``radius_m``, ``n_circle``), the ADNS search parameters the planner simulated
+    formation (``formation``: a spec, ``circle:N:R`` or inline JSON ``{"desired_xy": ...}``, as
+    :func:`protocol.formation_spec.formation_spec` writes it; never a file name), the ADNS search
+    parameters the planner simulated
     (``grid_w``, ``grid_h``, ``step0_m``, ``n_inter``, ``eta_inter``, ``eta_outer``) and the slot
     clock: slot r lasts ``[t0_unix_s + r * slot_s, t0_unix_s + (r + 1) * slot_s)`` (unix seconds);
     every move must be settled ``guard_s`` before its slot ends (the clock error the schedule
@@ -417,8 +442,7 @@ class MissionBrief:
     run: str
     explore: str
     schedule: tuple[tuple[int, ...], ...]
-    radius_m: float
-    n_circle: int
+    formation: str
     grid_w: int
     grid_h: int
     step0_m: float
@@ -447,10 +471,7 @@ class MissionBrief:
                 raise ProtocolError(f"schedule[{r}]", "must include FY00 (0) and FY01 (1)", em)
             rows.append(em)
         object.__setattr__(self, "schedule", tuple(rows))
-        object.__setattr__(self, "radius_m", _float("radius_m", self.radius_m, 0.0, 1.0e5))
-        if self.radius_m <= 0.0:
-            raise ProtocolError("radius_m", "must be > 0", self.radius_m)
-        object.__setattr__(self, "n_circle", _int("n_circle", self.n_circle, 4, MAX_UAV_ID))
+        n_drones = _brief_formation(self.formation).n_drones
         for name in ("grid_w", "grid_h", "n_inter"):
             object.__setattr__(self, name, _int(name, getattr(self, name), 1, 10_000))
         for name in ("step0_m", "eta_inter", "eta_outer"):
@@ -468,11 +489,17 @@ class MissionBrief:
         if not guard < slot / 2:
             raise ProtocolError("guard_s", f"must be below half the slot ({slot / 2:g} s)", guard)
         object.__setattr__(self, "guard_s", guard)
-        self.check_ids(self.n_circle + 1)
+        self.check_ids(n_drones)
+
+    @property
+    def desired_formation(self) -> Formation:
+        """The :class:`~protocol.geometry.Formation` the ``formation`` spec describes (parsed on
+        each call: keep the result)."""
+        return _brief_formation(self.formation)
 
     @property
     def n_drones(self) -> int:
-        return self.n_circle + 1
+        return self.desired_formation.n_drones
 
     def check_ids(self, n_drones: int) -> None:
         for r, row in enumerate(self.schedule):
@@ -593,7 +620,6 @@ _FLOAT_FIELDS = {
     "deadline_s",
     "error_estimate_m",
     "bearing_rad",
-    "radius_m",
     "step0_m",
     "eta_inter",
     "eta_outer",
@@ -610,7 +636,6 @@ _INT_FIELDS = {
     "probes",
     "track",
     "hidden_emitters",
-    "n_circle",
     "grid_w",
     "grid_h",
     "n_inter",

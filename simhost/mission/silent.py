@@ -36,6 +36,7 @@ from companion.slots import (
     slot_minimum_s,
 )
 from protocol import keys
+from protocol.formation_spec import formation_spec
 from protocol.messages import MissionBrief, encode
 from simhost.conductor import RoundResult, round_plans
 from simhost.mission.config import MissionError
@@ -162,8 +163,7 @@ class SilentMission:
             run=cfg.network.run,
             explore=cfg.plan.explore,
             schedule=tuple(tuple(row) for row in m.plan.schedule),
-            radius_m=float(cfg.formation.radius_m),
-            n_circle=cfg.formation.n_circle,
+            formation=formation_spec(cfg.formation),
             grid_w=s.w,
             grid_h=s.h,
             step0_m=float(s.step0_m),

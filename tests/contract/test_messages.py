@@ -54,8 +54,7 @@ BRIEF = MissionBrief(
     run="run-1",
     explore="predict",
     schedule=((0, 1), (0, 1, 2, 5), (0, 1, 8, 9)),
-    radius_m=100.0,
-    n_circle=9,
+    formation="circle:10:100",
     grid_w=4,
     grid_h=4,
     step0_m=4.0,
@@ -347,9 +346,11 @@ def test_mission_brief_json_and_rules() -> None:
         ("guard_s", 0.4, "guard_s"),  # not below half the slot
         ("guard_s", -0.1, "guard_s"),
         ("t0_unix_s", -1.0, "t0_unix_s"),
-        ("radius_m", 0.0, "radius_m"),
-        ("n_circle", 3, "n_circle"),
-        ("n_circle", 9.0, "n_circle"),
+        ("formation", "circle:10:0", "formation"),
+        ("formation", "circle:3:100", "formation"),  # fewer than 4 drones
+        ("formation", 9.0, "formation"),
+        ("formation", "docs/formations/grid3x4.json", "formation"),  # never a file name
+        ("formation", '{"desired_xy": [[0, 0], [10, 0], [5, 5], [5, 5]]}', "formation"),
         ("grid_w", 0, "grid_w"),
         ("eta_outer", 0.0, "eta_outer"),
         ("explore", "Probe", "explore"),
@@ -360,11 +361,19 @@ def test_mission_brief_json_and_rules() -> None:
         with pytest.raises(ProtocolError) as info:
             decode(payload(broken), MissionBrief)
         assert info.value.field == field, (name, value, info.value)
-    small = dict(o, n_circle=4, schedule=[[0, 1, 4]])
+    small = dict(o, formation="circle:5:100", schedule=[[0, 1, 4]])
     assert decode(payload(small), MissionBrief).n_drones == 5
     with pytest.raises(ProtocolError) as info:
-        decode(payload(dict(o, n_circle=4)), MissionBrief)  # FY05, FY08, FY09 outside 5
+        decode(payload(dict(o, formation="circle:5:100")), MissionBrief)  # FY05.. outside 5
     assert info.value.field == "schedule[1][3]"
+    # any formation: inline JSON, the form formation_spec writes
+    from protocol.formation_spec import formation_spec, load_formation_file
+
+    grid = load_formation_file("docs/formations/grid3x4.json")
+    brief = decode(
+        payload(dict(o, formation=formation_spec(grid), schedule=[[0, 1]])), MissionBrief
+    )
+    assert brief.desired_formation == grid and brief.n_drones == 12
 
 
 def test_held_late_is_a_round_report() -> None:

@@ -277,7 +277,7 @@ def test_a_minimal_subset_file(tmp_path: Path) -> None:
         (
             '{"explore": "predict", "schedule": [[2]], "formation": {"desired_xy": []}}',
             {},
-            "circle",
+            "desired_xy",
         ),
     ],
 )
@@ -362,6 +362,6 @@ def test_the_companion_cli_takes_a_plan_file_as_its_mission(tmp_path: Path) -> N
     )
     with pytest.raises(ValueError, match="for run 'other'"):
         config_from_args(a)  # a brief names its run: a companion of another refuses it
-    path.write_bytes(encode(replace(brief, run="r", n_circle=8, schedule=((0, 1),))))
+    path.write_bytes(encode(replace(brief, run="r", formation="circle:9:100", schedule=((0, 1),))))
     with pytest.raises(ValueError, match="formation"):
         config_from_args(a)  # nor one of another formation
