@@ -18,7 +18,8 @@ import sys
 import threading
 from pathlib import Path
 
-from companion.autopilot import AUTOPILOTS, DEFAULT_AUTOPILOT, get_autopilot
+from companion.autopilot import AUTO, AUTOPILOTS, DEFAULT_AUTOPILOT, get_autopilot
+from companion.autopilot.altitude import DEFAULT_MIN_ALTITUDE_M
 from companion.daemon import Companion, CompanionConfig
 from companion.explore import explore_mode_names
 from companion.logs import LEVELS, JsonLogger
@@ -35,9 +36,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mavlink", required=True, help="flight controller URL: tcp:H:P or udp:H:P")
     p.add_argument(
         "--autopilot",
-        choices=sorted(AUTOPILOTS),
+        choices=(AUTO, *sorted(AUTOPILOTS)),
         default=DEFAULT_AUTOPILOT,
-        help="the flight controller's autopilot (modes, readiness rule)",
+        help="the flight controller's autopilot (modes, readiness rule, pre-streaming); "
+        "auto: from the vehicle's HEARTBEAT.autopilot [auto]",
     )
     p.add_argument(
         "--zenoh-connect",
@@ -72,7 +74,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--altitude-m",
         type=float,
         default=None,
-        help="hold this altitude (default: the altitude when armed in GUIDED)",
+        help="hold this altitude above the start (default: the round announcement's, else the "
+        "altitude the vehicle settles at once airborne)",
+    )
+    p.add_argument(
+        "--min-altitude-m",
+        type=float,
+        default=DEFAULT_MIN_ALTITUDE_M,
+        help=f"never send a target below this height above the start [{DEFAULT_MIN_ALTITUDE_M:g}]",
     )
     p.add_argument("--grid-w", type=int, default=d.w)
     p.add_argument("--grid-h", type=int, default=d.h)
@@ -81,7 +90,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eta-inter", type=float, default=d.eta_inter)
     p.add_argument("--eta-outer", type=float, default=d.eta_outer)
     p.add_argument("--probe-timeout-s", type=float, default=2.0)
-    p.add_argument("--stream-rate-hz", type=float, default=4.0)
+    p.add_argument(
+        "--stream-rate-hz",
+        type=float,
+        default=None,
+        help="re-send the current target at this rate (default: the autopilot's, ArduPilot 4, "
+        "PX4 10)",
+    )
     p.add_argument(
         "--identify",
         choices=("consistency", "hierarchical"),
@@ -125,6 +140,7 @@ def config_from_args(a: argparse.Namespace) -> CompanionConfig:
         ),
         max_offset_m=a.max_offset_m,
         altitude_m=a.altitude_m,
+        min_altitude_m=a.min_altitude_m,
         signing_key=key,
         zenoh_config=a.zenoh_config,
         probe_timeout_s=a.probe_timeout_s,
@@ -132,7 +148,7 @@ def config_from_args(a: argparse.Namespace) -> CompanionConfig:
         identify_method=a.identify,
         deviation_m=a.deviation_m,
         bearing_noise_std_rad=a.bearing_noise_std_rad,
-        autopilot=get_autopilot(a.autopilot),
+        autopilot=None if a.autopilot == AUTO else get_autopilot(a.autopilot),
     )
 
 

@@ -17,8 +17,13 @@ drone receives:
    keep streaming it; report ``done`` with target, position and error estimates.
 
 As an emitter it reports ``emitting`` and stays put (its current target keeps streaming).
-Targets are only sent while the vehicle is armed in GUIDED; otherwise the status says why it
-waits. Bad input is dropped, counted (``counters`` in every status) and logged with the reason.
+Targets are only sent while the vehicle is armed in its offboard mode (ArduPilot GUIDED, PX4
+OFFBOARD), airborne, at the hold altitude of :class:`companion.autopilot.AltitudeRule`
+(configured, announced, or settled after the climb; never below ``--min-altitude-m``); otherwise
+the status says why it waits. A pilot's mode change stops the targets and keeps the companion's
+state; back in the offboard mode it resumes where the vehicle is (no jump). RTL / LAND (and
+PX4's AUTO.RTL, AUTO.LAND) make it report ``failsafe``. Bad input is dropped, counted
+(``counters`` in every status) and logged with the reason.
 """
 
 from __future__ import annotations
@@ -33,7 +38,8 @@ from typing import Any
 
 import numpy as np
 
-from companion.autopilot import ArduPilot, Autopilot
+from companion.autopilot import AltitudeRule, Autopilot
+from companion.autopilot.altitude import DEFAULT_MIN_ALTITUDE_M
 from companion.bus import Bus, Inbound, ProbeFailed
 from companion.clock import Clock, SystemClock
 from companion.explore import (
@@ -43,7 +49,7 @@ from companion.explore import (
     UnknownExploreMode,
     get_explore_mode,
 )
-from companion.fc import FlightController
+from companion.fc import FlightController, Readiness
 from companion.logs import JsonLogger
 from companion.peje import SearchParams
 from companion.perceive import (
@@ -87,6 +93,9 @@ COUNTERS = (
     "rounds_failed",
     "rounds_not_ready",
     "rounds_emitting",
+    "rounds_failsafe",
+    "failsafes",
+    "mode_handovers",
 )
 
 
@@ -102,16 +111,18 @@ class CompanionConfig:
     formation: Formation = field(default_factory=Formation)
     search: SearchParams = field(default_factory=SearchParams)
     max_offset_m: float = DEFAULT_MAX_OFFSET_M
-    altitude_m: float | None = None  # None: keep the altitude the vehicle has when it becomes ready
+    # the altitude to hold above the start; None: the announcement's, else the settled one
+    altitude_m: float | None = None
+    min_altitude_m: float = DEFAULT_MIN_ALTITUDE_M  # never a target below this above the start
     signing_key: bytes | None = None
     zenoh_config: Path | None = None
     probe_timeout_s: float = 2.0
     status_period_s: float = 1.0
-    stream_rate_hz: float = 4.0
+    stream_rate_hz: float | None = None  # None: the autopilot's (ArduPilot 4 Hz, PX4 10 Hz)
     identify_method: str = "consistency"  # or "hierarchical" (the paper's)
     deviation_m: float = 20.0  # assumed max deviation from the desired place (identification)
     bearing_noise_std_rad: float = 0.0  # assumed per-bearing noise std (identification)
-    autopilot: Autopilot = field(default_factory=ArduPilot)  # the flight controller's kind
+    autopilot: Autopilot | None = None  # the flight controller's kind; None: from its heartbeat
 
     def __post_init__(self) -> None:
         self.formation.check_id(self.uav)
@@ -123,10 +134,20 @@ class CompanionConfig:
             raise ValueError(
                 f"identify_method must be consistency or hierarchical, got {self.identify_method!r}"
             )
+        if not (math.isfinite(self.min_altitude_m) and self.min_altitude_m >= 0):
+            raise ValueError(f"min_altitude_m must be finite and >= 0, got {self.min_altitude_m!r}")
         if self.altitude_m is not None and not (
             math.isfinite(self.altitude_m) and self.altitude_m > 0
         ):
             raise ValueError(f"altitude_m must be finite and > 0, got {self.altitude_m!r}")
+        if self.altitude_m is not None and self.altitude_m < self.min_altitude_m:
+            raise ValueError(
+                f"altitude_m {self.altitude_m:g} is below min_altitude_m {self.min_altitude_m:g}"
+            )
+        if self.stream_rate_hz is not None and not (
+            math.isfinite(self.stream_rate_hz) and self.stream_rate_hz > 0
+        ):
+            raise ValueError(f"stream_rate_hz must be finite and > 0, got {self.stream_rate_hz!r}")
 
 
 class _Stop(Exception):
@@ -149,6 +170,7 @@ class Companion:
             autopilot=cfg.autopilot,
             signing_key=cfg.signing_key,
             stream_rate_hz=cfg.stream_rate_hz,
+            altitude=AltitudeRule(configured_m=cfg.altitude_m, min_altitude_m=cfg.min_altitude_m),
         )
         self._stop = threading.Event()
         self._worker: threading.Thread | None = None
@@ -158,8 +180,12 @@ class Companion:
         self._ready = False
         self._left_guided = False  # seen disarmed / not GUIDED since the vehicle was last ready
         self._ready_state = ("waiting_vehicle", "starting")
+        self._ready_mode: str | None = None  # the vehicle's mode when it was last ready
+        self._left_note: str | None = None  # why the vehicle left the offboard mode, if it did
+        self._sent_count = 0
+        self._last_sent_s: float | None = None  # when the link last sent a setpoint
+        self._announced_altitude: float | None = None
         self.current_local_xy: tuple[float, float] | None = None
-        self.down_m: float | None = None
         self.last_error: str | None = None
         self._identify_kw = {
             "method": cfg.identify_method,
@@ -172,7 +198,9 @@ class Companion:
         self.log.info(
             "starting",
             mavlink=self.cfg.mavlink_url,
-            autopilot=self.cfg.autopilot.name,
+            autopilot=self.cfg.autopilot.name if self.cfg.autopilot else "auto",
+            altitude_m=self.cfg.altitude_m,
+            min_altitude_m=self.cfg.min_altitude_m,
             zenoh=list(self.cfg.zenoh_connect),
             explore=self.cfg.explore,
             max_offset_m=self.cfg.max_offset_m,
@@ -210,7 +238,16 @@ class Companion:
         for name in ("sent_setpoints", "rejected_targets", "reconnects", "bad_packets"):
             if name in fc:
                 c[f"mavlink_{name}"] = int(fc[name])
+        for name in ("stream_rerequests", "refused_altitude"):
+            if name in fc:
+                c[name] = int(fc[name])
         return c
+
+    @property
+    def down_m(self) -> float | None:
+        """The NED down of the hold altitude (None while it is not known)."""
+        alt = self.fc.hold_altitude_m()
+        return None if alt is None else -alt
 
     def _publish(self, **changes: Any) -> None:
         self._seq += 1
@@ -294,58 +331,115 @@ class Companion:
                 self.log.error("internal_error", error=repr(exc))
 
     def _tick(self) -> None:
+        now = self.clock.monotonic()
+        sent = int(self.fc.link.counters.get("sent_setpoints", 0))
+        if sent != self._sent_count:
+            self._sent_count, self._last_sent_s = sent, now
+        rerequest = self.fc.watch_streams()
+        if rerequest is not None:
+            self.log.warning(
+                "stream_rerequested",
+                reason=rerequest,
+                rerequests=self.fc.counters_extra["stream_rerequests"],
+            )
         r = self.fc.readiness()
-        key = (r.state, r.why)
         if r.ready and not self._ready:
-            self._on_ready()
+            self._on_ready(r)
         elif not r.ready and self._ready:
-            self._ready = False
-            self._left_guided = False
-            self.fc.link.stop_target_stream()
-            self.log.warning("vehicle_not_ready", state=r.state, why=r.why)
-        if not r.ready and r.state == "waiting_guided":
+            self._on_not_ready(r, now)
+        if not r.ready and r.state in ("waiting_guided", "failsafe"):
             self._left_guided = True  # mode or arming changed: the current point is void
-        if not r.ready:
-            self.fc.pre_offboard(self.cfg.altitude_m)  # PX4-like autopilots only
+        if not r.ready and r.state != "failsafe" and self.fc.pre_offboard():
+            self.log.info("pre_offboard_setpoint", target_ned=self.fc.current_target)
+        why = r.why
+        if not r.ready and r.state == "waiting_guided" and self._left_note:
+            why = f"{self._left_note}; {r.why}"[:500]
+        key = (r.state, why)
         if key != self._ready_state:
             self._ready_state = key
             state = r.state
             if r.ready:
                 state = (
                     "idle"
-                    if self._status.state in ("waiting_vehicle", "waiting_guided", "starting")
+                    if self._status.state
+                    in ("waiting_vehicle", "waiting_guided", "failsafe", "starting")
                     else self._status.state
                 )
             self.log.info(
                 "vehicle",
                 state=r.state,
-                why=r.why,
+                why=why,
                 mode=getattr(r.vehicle, "mode", None),
                 armed=getattr(r.vehicle, "armed", None),
+                hold_altitude_m=self.fc.hold_altitude_m(),
+                altitude_source=self.fc.altitude.source,
             )
-            self._publish(state=state, detail=r.why)
+            self._publish(state=state, detail=why)
         elif self.clock.monotonic() - self._last_status_s >= self.cfg.status_period_s:
             self._publish()
 
-    def _on_ready(self) -> None:
-        """Armed in GUIDED (again): the current point is where the vehicle is now, at the
-        altitude the autopilot object decides (``hold_down_m``)."""
+    def _on_not_ready(self, r: Readiness, now: float) -> None:
+        """The vehicle stopped taking targets: stop sending, keep the companion's state, and
+        say why (a pilot's mode change, RTL/LAND, disarm, link loss, landed)."""
+        self._ready = False
+        self._left_guided = False
+        self.fc.link.stop_target_stream()
+        to_mode = getattr(r.vehicle, "mode", None)
+        from_mode = self._ready_mode
+        age = None if self._last_sent_s is None else round(now - self._last_sent_s, 3)
+        if r.state == "failsafe":
+            self.counters["failsafes"] += 1
+            self.last_error = f"failsafe: {r.why}"[:500]
+            self.log.warning("vehicle_failsafe", mode=to_mode, from_mode=from_mode, why=r.why)
+        elif r.state == "waiting_guided" and to_mode != from_mode:
+            self.counters["mode_handovers"] += 1
+            self._left_note = (
+                f"vehicle left {from_mode} for {to_mode} (a pilot's or ground station's mode "
+                "change, or the autopilot's failsafe): targets stopped"
+            )
+            self.log.warning(
+                "vehicle_left_offboard",
+                from_mode=from_mode,
+                to_mode=to_mode,
+                last_setpoint_sent_s_ago=age,
+                stream_rate_hz=self.fc.stream_rate_hz,
+            )
+        else:
+            self.log.warning("vehicle_not_ready", state=r.state, why=r.why)
+
+    def _on_ready(self, r: Readiness) -> None:
+        """Armed in the offboard mode (again), airborne, with a hold altitude: the current point
+        is where the vehicle is now (a pilot may have moved it: no jump back), kept exactly when
+        it has not moved; the altitude is the rule's (``AltitudeRule``)."""
         pos = self.fc.position_local()
         if pos is None:
             return
         self._ready = True
+        self._ready_mode = getattr(r.vehicle, "mode", None)
+        self._left_note = None
+        rate = self.fc.stream_rate_hz
         if self.fc.current_target is not None and not self._left_guided:
             # Only the link was lost (a cut, a reconnect): the vehicle stayed armed in GUIDED,
             # holding the last target; keep it as the current point and stream it again.
-            self.fc.link.start_target_stream(self.cfg.stream_rate_hz)
+            self.fc.link.start_target_stream(rate)
             self.log.info("vehicle_ready", resumed_target_ned=self.fc.current_target)
             return
-        if not self.fc.autopilot.streams_before_offboard:
+        ap = self.fc.autopilot
+        if ap is None or not ap.streams_before_offboard:
             self.fc.link.clear_target()  # else the pre-offboard setpoint keeps streaming
-        self.current_local_xy = pos[0]
-        self.down_m = self.fc.autopilot.hold_down_m(self.cfg.altitude_m, pos[1])
-        self.fc.link.start_target_stream(self.cfg.stream_rate_hz)
-        self.log.info("vehicle_ready", current_local_xy=self.current_local_xy, down_m=self.down_m)
+        prev = self.current_local_xy
+        moved = None if prev is None else math.hypot(pos[0][0] - prev[0], pos[0][1] - prev[1])
+        if prev is None or moved is None or moved > 1e-3:
+            self.current_local_xy = pos[0]
+        self.fc.link.start_target_stream(rate)
+        self.log.info(
+            "vehicle_ready",
+            current_local_xy=self.current_local_xy,
+            moved_m=moved,
+            mode=self._ready_mode,
+            down_m=self.down_m,
+            altitude_source=self.fc.altitude.source,
+        )
 
     def _handle(self, item: Inbound) -> None:
         n = self.cfg.formation.n_drones
@@ -366,6 +460,7 @@ class Companion:
             if not v.accept:
                 self._reject(v.counter or "malformed", v.reason, key=item.key, round=ann.round)
                 return
+            self._note_altitude(ann)
             self._on_announcement(ann)
             early = self.book.take_early()
             if early is not None:
@@ -377,6 +472,24 @@ class Companion:
                 self._reject("malformed", str(exc), key=item.key, field=exc.field)
                 return
             self._on_observation(obs)
+
+    def _note_altitude(self, ann: RoundAnnouncement) -> None:
+        """Take the announcement's mission altitude (once per value; logged)."""
+        if ann.altitude_m is None or ann.altitude_m == self._announced_altitude:
+            return
+        self._announced_altitude = ann.altitude_m
+        why = self.fc.announce_altitude(ann.altitude_m)
+        if why is not None:
+            self.last_error = why[:500]
+            self.log.error("altitude_refused", round=ann.round, altitude_m=ann.altitude_m, why=why)
+        else:
+            self.log.info(
+                "altitude_announced",
+                round=ann.round,
+                altitude_m=ann.altitude_m,
+                hold_altitude_m=self.fc.hold_altitude_m(),
+                altitude_source=self.fc.altitude.source,
+            )
 
     def _on_announcement(self, ann: RoundAnnouncement) -> None:
         role = role_in(ann, self.cfg.uav)
@@ -421,6 +534,11 @@ class Companion:
         cfg = self.cfg
         self._tick()
         if not self._ready or self.current_local_xy is None or self.down_m is None:
+            state, why = self._ready_state
+            if state == "failsafe":  # not a wait: this round is reported as not flown
+                self.counters["rounds_failsafe"] += 1
+                self._report_round(ann, "failsafe", detail=f"round {ann.round} not flown: {why}")
+                return
             self.counters["rounds_not_ready"] += 1
             self.book.release(ann.round)  # a re-send of this round is taken once ready
             state, why = self._ready_state
@@ -501,7 +619,14 @@ class Companion:
                 identification=lab.identification,
             )
             return
-        sent = self.fc.send_target(target, self.down_m)
+        try:
+            sent = self.fc.send_target(target, self.down_m)
+        except RefusedTarget as exc:  # the altitude rule (landed meanwhile, below the floor)
+            self.counters["refused_targets"] += 1
+            self.last_error = str(exc)[:500]
+            self.log.error("target_refused", round=ann.round, target=exc.target, why=exc.why)
+            self._report_round(ann, "held_refused", detail=str(exc)[:500], probes=probes)
+            return
         elapsed_ms = round(1e3 * (self.clock.monotonic() - t0), 3)
         self.current_local_xy = local_xy_of_ned(sent)
         self.counters["rounds_done"] += 1
@@ -551,7 +676,7 @@ class _DaemonRoundIO:
             if c.stopping:
                 raise _Stop()
             if not c.fc.readiness().ready:
-                raise ProbeFailed("vehicle left armed GUIDED during the probes")
+                raise ProbeFailed("vehicle left its offboard mode during the probes")
             local = (float(cand[m, 0]), float(cand[m, 1]))
             check_target(local, down, cfg.max_offset_m)
             sent = c.fc.send_target(local, down)

@@ -1,25 +1,43 @@
 """Flight-controller adapter of the companion over :class:`protocol.mavlink.MavlinkLink`.
 
 The companion is an onboard computer: sysid = its vehicle's (k + 1), compid 191, HEARTBEAT type 18
-/ autopilot 8 at 1 Hz. It reads HEARTBEAT (armed, mode) and LOCAL_POSITION_NED, and sends
-SET_POSITION_TARGET_LOCAL_NED (type_mask 0x0DF8, MAV_FRAME_LOCAL_NED), streaming the current
-target at ``stream_rate_hz`` (>= 4 Hz, as PX4 OFFBOARD needs). It never arms, takes off or
-changes mode. What differs between autopilots (when targets may be sent, a setpoint stream
-before the offboard mode) is asked of its :class:`companion.autopilot.Autopilot`.
+/ autopilot 8 at 1 Hz. It reads HEARTBEAT (armed, mode), LOCAL_POSITION_NED and EXTENDED_SYS_STATE
+(landed state), and sends SET_POSITION_TARGET_LOCAL_NED (type_mask 0x0DF8, MAV_FRAME_LOCAL_NED),
+streaming the current target at the autopilot's rate (ArduPilot 4 Hz, PX4 10 Hz) unless
+configured. It never arms, takes off or changes mode.
+
+What differs between autopilots (modes, when targets may be sent, a setpoint stream before the
+offboard mode) is asked of its :class:`companion.autopilot.Autopilot` (``autopilot=None``: the one
+the vehicle's HEARTBEAT.autopilot names). The altitude is the
+:class:`~companion.autopilot.AltitudeRule`'s: every target passes :meth:`FlightController.gate`
+(airborne, at or above the floor). The :class:`~companion.autopilot.StreamWatch` asks for
+LOCAL_POSITION_NED again (SET_MESSAGE_INTERVAL) when a ground station stopped or slowed it.
 """
 
 from __future__ import annotations
 
+import threading
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
-from companion.autopilot import ArduPilot, Autopilot
-from companion.round_logic import local_xy_of_ned, target_ned
+from companion.autopilot import AltitudeRule, ArduPilot, Autopilot, StreamWatch
+from companion.autopilot import autopilot_for_heartbeat as _autopilot_for_heartbeat
+from companion.autopilot.altitude import AltitudeRefused
+from companion.round_logic import RefusedTarget, local_xy_of_ned, target_ned
 from protocol.mavlink import MavlinkLink, VehicleState
+from protocol.mavlink.constants import (
+    MAV_CMD_SET_MESSAGE_INTERVAL,
+    MSG_ID_EXTENDED_SYS_STATE,
+    MSG_ID_LOCAL_POSITION_NED,
+)
+
+_EXT_STATE_INTERVAL_US = 1_000_000.0  # ask for EXTENDED_SYS_STATE at 1 Hz if none comes
 
 
 @dataclass(frozen=True)
 class Readiness:
-    state: str  # "idle" when targets may be sent, else "waiting_vehicle" / "waiting_guided"
+    state: str  # "idle" when targets may be sent, else waiting_vehicle / waiting_guided / failsafe
     why: str | None
     vehicle: VehicleState | None
 
@@ -36,19 +54,35 @@ class FlightController:
         *,
         autopilot: Autopilot | None = None,
         signing_key: bytes | None = None,
-        stream_rate_hz: float = 4.0,
+        stream_rate_hz: float | None = None,
+        altitude: AltitudeRule | None = None,
+        position_interval_us: int = 100_000,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.uav = uav
-        self.autopilot: Autopilot = autopilot if autopilot is not None else ArduPilot()
+        self._fixed_autopilot = autopilot
+        self._detected: Autopilot | None = None
+        self.altitude = altitude if altitude is not None else AltitudeRule()
+        self.streams = StreamWatch(interval_s=position_interval_us / 1e6)
+        self._position_interval_us = position_interval_us
+        self._stream_rate_hz = stream_rate_hz
+        self._clock = clock
+        self._lock = threading.Lock()  # altitude rule and stream watch: reader vs worker thread
+        self._ext_state_seen = False
+        self._ext_state_asked_s: float | None = None
+        self._connected_since_s: float | None = None
+        self.counters_extra: dict[str, int] = {"stream_rerequests": 0, "refused_altitude": 0}
         self.link = MavlinkLink(
             url,
             source_system=uav + 1,
             source_component=191,
             target_system=uav + 1,
             signing_key=signing_key,
+            position_interval_us=position_interval_us,
         )
-        self.stream_rate_hz = stream_rate_hz
+        self.link.add_listener(self._on_message)
 
+    # ---- lifecycle -----------------------------------------------------------------------------
     def start(self) -> None:
         self.link.start()
         self.link.start_target_stream(self.stream_rate_hz)
@@ -56,28 +90,150 @@ class FlightController:
     def close(self) -> None:
         self.link.close()
 
+    # ---- the autopilot -------------------------------------------------------------------------
+    @property
+    def autopilot(self) -> Autopilot | None:
+        """The configured autopilot, else the one the vehicle's heartbeat names (None before a
+        heartbeat, or for an autopilot this companion does not know)."""
+        if self._fixed_autopilot is not None:
+            return self._fixed_autopilot
+        if self._detected is None:
+            st = self.link.state
+            if st is not None:
+                self._detected = _autopilot_for_heartbeat(st.autopilot)
+        return self._detected
+
+    @property
+    def stream_rate_hz(self) -> float:
+        if self._stream_rate_hz is not None:
+            return self._stream_rate_hz
+        ap = self.autopilot
+        return ap.stream_rate_hz if ap is not None else ArduPilot.stream_rate_hz
+
+    # ---- inputs (reader thread) ------------------------------------------------------------------
+    def _on_message(self, msg: object) -> None:
+        get = getattr(msg, "get_msgId", None)
+        if get is None or msg.get_srcSystem() != self.uav + 1:  # type: ignore[attr-defined]
+            return
+        mid = get()
+        if mid == MSG_ID_LOCAL_POSITION_NED:
+            t = self._clock()
+            with self._lock:
+                self.streams.on_message(t)
+                self.altitude.on_position(t, float(msg.z), float(msg.vz))  # type: ignore[attr-defined]
+        elif mid == MSG_ID_EXTENDED_SYS_STATE:
+            with self._lock:
+                self._ext_state_seen = True
+                self.altitude.on_landed_state(int(msg.landed_state))  # type: ignore[attr-defined]
+
+    def announce_altitude(self, altitude_m: float | None) -> str | None:
+        """The round announcement's altitude (None: none given); the refusal reason, if any."""
+        with self._lock:
+            why = self.altitude.announce(altitude_m)
+        if why is not None:
+            self.counters_extra["refused_altitude"] += 1
+        return why
+
+    def hold_altitude_m(self) -> float | None:
+        with self._lock:
+            return self.altitude.hold_altitude_m()
+
+    # ---- the stream watchdog (worker thread) ----------------------------------------------
+    def watch_streams(self) -> str | None:
+        """Ask for LOCAL_POSITION_NED (and EXTENDED_SYS_STATE, if none came) again when needed;
+        the reason when it did."""
+        st = self.link.state
+        now = self._clock()
+        if st is None or not st.connected:
+            self._connected_since_s = None
+            return None
+        if self._connected_since_s is None:
+            self._connected_since_s = now
+        with self._lock:
+            reason = self.streams.due(now)
+            ext_missing = not self._ext_state_seen
+        ask_ext = self._ext_state_asked_s is None or now - self._ext_state_asked_s > 2.0
+        if ext_missing and now - self._connected_since_s > 2.0 and ask_ext:
+            self._ext_state_asked_s = now
+            self._set_interval(st, MSG_ID_EXTENDED_SYS_STATE, _EXT_STATE_INTERVAL_US)
+        if reason is None:
+            return None
+        self._set_interval(st, MSG_ID_LOCAL_POSITION_NED, float(self._position_interval_us))
+        with self._lock:
+            self.streams.on_request(now)
+        self.counters_extra["stream_rerequests"] += 1
+        return reason
+
+    def _set_interval(self, st: VehicleState, msg_id: int, interval_us: float) -> None:
+        """SET_MESSAGE_INTERVAL without waiting for its COMMAND_ACK (the worker must not block)."""
+        pkt = self.link.encoder.command_long(
+            st.sysid, st.compid, MAV_CMD_SET_MESSAGE_INTERVAL, (float(msg_id), interval_us)
+        )
+        self.link.send_bytes(pkt)
+
+    # ---- decisions -------------------------------------------------------------------------
     def readiness(self) -> Readiness:
         st = self.link.state
         if st is None:
             return Readiness("waiting_vehicle", "no heartbeat from the vehicle yet", None)
-        state, why = self.autopilot.readiness(
-            st.connected, st.armed, st.mode, st.position_ned is not None
-        )
-        return Readiness(state, why, st)
+        ap = self.autopilot
+        if ap is None:
+            return Readiness(
+                "waiting_vehicle",
+                f"the vehicle's autopilot ({st.autopilot}) is not one this companion knows; "
+                "give --autopilot",
+                st,
+            )
+        state, why = ap.readiness(st.connected, st.armed, st.mode, st.position_ned is not None)
+        if state != "idle":
+            return Readiness(state, why, st)
+        with self._lock:
+            why = self.altitude.readiness()
+        if why is not None:
+            return Readiness("waiting_vehicle", why, st)
+        return Readiness("idle", None, st)
 
-    def pre_offboard(self, altitude_m: float | None) -> bool:
-        """While not ready: stream the autopilot's pre-offboard setpoint if it wants one and
-        none is streaming yet (:meth:`Autopilot.pre_offboard_target`; ArduPilot never does).
-        True when a setpoint was sent now."""
-        if not self.autopilot.streams_before_offboard:
-            return False
-        if self.link.current_target is not None and self.link.target_stream_rate_hz > 0:
+    def gate(self, down_m: float, target: tuple[float, ...] = ()) -> None:
+        """Raise :class:`~companion.round_logic.RefusedTarget` unless a target at NED down
+        ``down_m`` may go to the vehicle now (airborne, at or above the floor)."""
+        with self._lock:
+            try:
+                self.altitude.gate(down_m)
+            except AltitudeRefused as exc:
+                self.counters_extra["refused_altitude"] += 1
+                raise RefusedTarget(target or (down_m,), str(exc)) from None
+
+    def pre_offboard(self) -> bool:
+        """While not ready: stream the autopilot's pre-offboard setpoint (PX4: the vehicle's
+        position at the hold altitude) if it wants one, the vehicle is armed, airborne and not
+        in its offboard or a stop mode; re-sent when the vehicle moved (a pilot flew it). True
+        when a setpoint was sent now."""
+        ap = self.autopilot
+        if ap is None or not ap.streams_before_offboard:
             return False
         st = self.link.state
-        if st is None or not st.connected:
+        if st is None or not st.connected or not st.armed:
             return False
-        target = self.autopilot.pre_offboard_target(st.position_ned, altitude_m)
+        if st.mode in ap.stop_modes or st.mode in ap.target_modes:
+            return False
+        with self._lock:
+            if self.altitude.readiness() is not None:
+                return False
+            hold = self.altitude.hold_altitude_m()
+        target = ap.pre_offboard_target(st.position_ned, hold)
         if target is None:
+            return False
+        try:
+            wire = self.link.validate_target(*target)
+            self.gate(wire[2], wire)
+        except (ValueError, RefusedTarget):
+            return False
+        cur = self.link.current_target
+        if (
+            cur is not None
+            and self.link.target_stream_rate_hz > 0
+            and max(abs(a - b) for a, b in zip(cur, wire, strict=True)) < 1e-3
+        ):
             return False
         self.link.send_position_target(*target)
         self.link.start_target_stream(self.stream_rate_hz)
@@ -95,10 +251,13 @@ class FlightController:
     ) -> tuple[float, float, float]:
         """Send (and stream) a target; returns the float32 NED values on the wire.
 
-        Raises :class:`protocol.mavlink.InvalidTarget` for non-finite values (the companion's
-        own gate, :func:`companion.round_logic.check_target`, runs before this).
+        Raises :class:`~companion.round_logic.RefusedTarget` when the altitude rule forbids it
+        (vehicle not airborne, below the floor) and :class:`protocol.mavlink.InvalidTarget` for
+        non-finite values (the companion's own gate, :func:`companion.round_logic.check_target`,
+        runs before this).
         """
         n, e, d = target_ned(local_xy, down_m)
+        self.gate(d, (n, e, d))
         return self.link.send_position_target(n, e, d)
 
     @property
@@ -107,4 +266,6 @@ class FlightController:
 
     @property
     def counters(self) -> dict[str, int]:
-        return self.link.counters
+        c = self.link.counters
+        c.update({k: v for k, v in self.counters_extra.items() if v})
+        return c

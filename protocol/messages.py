@@ -35,6 +35,7 @@ MAX_BEARINGS = 16  # bearings in one observation (emitters per round, with room 
 MAX_TRACK = 255
 MAX_ABS_BEARING_RAD = 4.0 * math.pi
 MAX_ABS_TARGET_M = 1.0e6  # far beyond any formation; float32-safe
+MAX_ALTITUDE_M = 10_000.0  # a mission altitude above the start point
 MAX_ABS_TIME_S = 1.0e12
 MAX_COUNTERS = 64
 MAX_TEXT = 512
@@ -56,10 +57,11 @@ STATES = (
     "held_refused",
     "held_error",
     "emitting",
+    "failsafe",
     "stopped",
 )
 ROUND_REPORT_STATES = frozenset(
-    {"done", "held_ambiguous", "held_refused", "held_error", "emitting"}
+    {"done", "held_ambiguous", "held_refused", "held_error", "emitting", "failsafe"}
 )
 
 
@@ -197,6 +199,9 @@ class RoundAnnouncement:
     identify the others from its angles alone (paper section 4.2). ``explore`` names the explore
     mode; the protocol checks only its format (:func:`check_explore_name`), a companion counts an
     announcement of a mode it does not know as ``malformed``.
+    ``altitude_m`` is the mission altitude above each vehicle's start point (m), the height a
+    companion holds unless configured otherwise; it may be absent (None: the companion uses the
+    altitude its vehicle settled at), and is then left out of the JSON.
     """
 
     TYPE: ClassVar[str] = "RoundAnnouncement"
@@ -208,6 +213,7 @@ class RoundAnnouncement:
     k_outer: int
     deadline_s: float
     hidden_emitters: int = 0
+    altitude_m: float | None = None
 
     def __post_init__(self) -> None:
         try:
@@ -231,6 +237,11 @@ class RoundAnnouncement:
             raise ProtocolError("deadline_s", "must be > 0", self.deadline_s)
         hidden = _int("hidden_emitters", self.hidden_emitters, 0, MAX_BEARINGS - len(em))
         object.__setattr__(self, "hidden_emitters", hidden)
+        if self.altitude_m is not None:
+            alt = _float("altitude_m", self.altitude_m, 0.0, MAX_ALTITUDE_M)
+            if alt <= 0.0:
+                raise ProtocolError("altitude_m", "must be > 0", alt)
+            object.__setattr__(self, "altitude_m", alt)
 
     def check_ids(self, n_drones: int) -> None:
         for name in ("emitters", "receivers"):
@@ -412,6 +423,8 @@ def to_obj(msg: Message) -> dict[str, Any]:
     obj: dict[str, Any] = {"schema": SCHEMA_VERSION, "type": msg.TYPE}
     for name in _field_names(type(msg))[0]:
         v = getattr(msg, name)
+        if v is None and name in _OMITTED_WHEN_NONE:
+            continue
         if name == "bearings":
             v = [{"track": b.track, "emitter": b.emitter, "bearing_rad": b.bearing_rad} for b in v]
         elif isinstance(v, tuple):
@@ -496,7 +509,10 @@ def _parse(payload: object) -> dict[str, Any]:
     return obj
 
 
-_FLOAT_FIELDS = {"t_s", "deadline_s", "error_estimate_m", "bearing_rad"}
+_FLOAT_FIELDS = {"t_s", "deadline_s", "error_estimate_m", "bearing_rad", "altitude_m"}
+# Optional fields left out of the JSON when None (added after schema 1 was fixed: payloads
+# without them stay byte-identical and decodable).
+_OMITTED_WHEN_NONE = frozenset({"altitude_m"})
 _INT_FIELDS = {"receiver", "round", "seq", "k_outer", "uav", "probes", "track", "hidden_emitters"}
 
 
@@ -582,15 +598,20 @@ def from_obj(obj: dict[str, Any], expected_type: type[M], *, n_drones: int | Non
     if obj["type"] != expected_type.TYPE:
         raise ProtocolError("type", f"expected {expected_type.TYPE}", obj["type"])
     names, allowed = _field_names(expected_type)
+    absent = 0
     for n in names:
         if n not in obj:
-            raise ProtocolError(n, "missing")
-    if len(obj) != len(allowed):  # every field is present: an extra key is an unknown field
+            if n not in _OMITTED_WHEN_NONE:
+                raise ProtocolError(n, "missing")
+            absent += 1
+    if len(obj) != len(allowed) - absent:  # all else present: an extra key is an unknown field
         for k in obj:
             if k not in allowed:
                 raise ProtocolError(k, "unknown field")
     kwargs: dict[str, Any] = {}
     for n in names:
+        if n not in obj:
+            continue
         v = obj[n]
         if v is None and n in _OPTIONAL:
             kwargs[n] = None
@@ -626,6 +647,7 @@ def from_obj(obj: dict[str, Any], expected_type: type[M], *, n_drones: int | Non
 
 
 _OPTIONAL = {
+    "altitude_m",
     "target_ned",
     "position_estimate_xy",
     "error_estimate_m",

@@ -46,7 +46,9 @@ from simhost.sensor_service import PutFn, SensorService
 if TYPE_CHECKING:
     from simhost.vehicle.personality import Personality
 
-NOT_READY_STATES = frozenset({"starting", "waiting_vehicle", "waiting_guided", "stopped"})
+NOT_READY_STATES = frozenset(
+    {"starting", "waiting_vehicle", "waiting_guided", "failsafe", "stopped"}
+)
 
 AnnounceFilter = Callable[[bytes, PutFn], None]
 """``filter(payload, put)`` replaces one announcement put (it may hold it back, drop it, ...)."""
@@ -159,6 +161,7 @@ class RoundResult:
     published: list[int] = field(default_factory=list)
     absent: list[int] = field(default_factory=list)  # not alive at the start, no report
     resends: int = 0
+    live_alt_m: np.ndarray | None = None  # every vehicle's altitude above its start at the end
 
 
 RoundStartHook = Callable[[RoundPlan], None]
@@ -185,6 +188,7 @@ class Conductor:
         resend_after_s: float | None = None,
         events: EventLog | None = None,
         clock: Callable[[], float] = time.monotonic,
+        altitude_m: float | None = None,
     ) -> None:
         self._session = session
         self.run_name = keys.check_run(run)
@@ -198,6 +202,8 @@ class Conductor:
         self.resend_after_s = resend_after_s
         self.events = events or EventLog()
         self._clock = clock
+        # the mission altitude, announced with every round (set by prepare_vehicles too)
+        self.altitude_m = altitude_m
         self._cond = threading.Condition()
         self._reports: dict[tuple[int, int], CompanionStatus] = {}
         self.latest: dict[int, CompanionStatus] = {}
@@ -339,10 +345,14 @@ class Conductor:
         personality: Personality | None = None,
     ) -> None:
         """Connect as GCS to each vehicle and run its autopilot's preparation steps (ArduCopter,
-        the default: set GUIDED, arm, take off to ``altitude_m``), then wait for the altitude."""
+        the default: set GUIDED, arm, take off to ``altitude_m``; PX4: arm, take off, hover,
+        OFFBOARD once the companion streams), then wait for the altitude. Each step runs on
+        every vehicle before the next step starts, so steps that wait (PX4's OFFBOARD waits for
+        the companion's setpoints) wait for all vehicles at once."""
         from protocol.mavlink import MavlinkLink
         from simhost.vehicle.ardupilot import ArduCopter
 
+        self.altitude_m = altitude_m
         steps = (personality or ArduCopter()).prepare_steps(altitude_m, timeout_s)
         for k, url in sorted(urls.items()):
             link = MavlinkLink(
@@ -355,14 +365,16 @@ class Conductor:
             )
             link.start()
             self._links[k] = link
-        for k, link in sorted(self._links.items()):
+        for link in self._links.values():
             link.wait_vehicle(timeout_s)
-            for step in steps:
+        for step in steps:
+            for k, link in sorted(self._links.items()):
                 result = step.run(link)
                 if result != 0:
                     raise ConductorError(
                         f"vehicle FY{k:02d} refused {step.what}: COMMAND_ACK {result}"
                     )
+        for k in sorted(self._links):
             self.events.log("vehicle_ready", uav=k, altitude_m=altitude_m)
         deadline = self._clock() + timeout_s
         for k, v in sorted(self.vehicles.items()):
@@ -377,10 +389,21 @@ class Conductor:
     def link_counters(self) -> dict[int, dict[str, int]]:
         return {k: dict(link.counters) for k, link in self._links.items()}
 
+    def gcs_link(self, k: int) -> Any:
+        """The ground-station :class:`~protocol.mavlink.MavlinkLink` to vehicle ``k`` (opened by
+        :meth:`prepare_vehicles`; faults use it to change modes and stream rates)."""
+        try:
+            return self._links[k]
+        except KeyError:
+            raise ConductorError(f"no ground-station link to FY{k:02d} (not prepared)") from None
+
     # ---- rounds ----------------------------------------------------------------------------
 
     def live_xy(self) -> np.ndarray:
         return np.stack([self.vehicles[k].position_xy for k in sorted(self.vehicles)])
+
+    def live_alt_m(self) -> np.ndarray:
+        return np.array([self.vehicles[k].altitude_m for k in sorted(self.vehicles)])
 
     def run_round(self, plan: RoundPlan) -> RoundResult:
         for start_hook in self._round_start_hooks:
@@ -399,6 +422,7 @@ class Conductor:
             k_outer=plan.k_outer,
             deadline_s=self.round_timeout_s,
             hidden_emitters=len(plan.emitters) - len(named),
+            altitude_m=self.altitude_m,
         )
         self.sensor.begin_round(ann, plan.emitters)
         self._announce(encode(ann))
@@ -451,6 +475,7 @@ class Conductor:
                     self.events.log("target_not_reached", round=plan.round, uav=k)
         self.sensor.end_round()
         live = self.live_xy()
+        live_alt = self.live_alt_m()
         desired = self.formation.all_desired_xy()
         lvp = None if plan.predicted_xy is None else max_distance_m(live, plan.predicted_xy)
         result = RoundResult(
@@ -466,6 +491,7 @@ class Conductor:
             max_live_vs_planned_m=lvp,
             max_error_m=max_distance_m(live, desired),
             published=published,
+            live_alt_m=live_alt,
         )
         self.events.log(
             "round_end",

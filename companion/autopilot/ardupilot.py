@@ -1,5 +1,6 @@
 """ArduPilot (ArduCopter) as the companion sees it: targets only armed in GUIDED, no setpoint
-stream before GUIDED (ArduCopter holds a position target indefinitely)."""
+stream before GUIDED (ArduCopter holds a position target indefinitely), stop in RTL, LAND and
+SMART_RTL."""
 
 from __future__ import annotations
 
@@ -13,9 +14,8 @@ class ArduPilot(Autopilot):
     name: ClassVar[str] = "ardupilot"
     mav_autopilot: ClassVar[int] = MAV_AUTOPILOT_ARDUPILOTMEGA
     offboard_mode: ClassVar[str] = "GUIDED"
-    # OFFBOARD too, as before autopilots were objects (one rule served both): a PX4 vehicle the
-    # link names OFFBOARD still counts. A PX4 personality takes this over.
-    target_modes: ClassVar[frozenset[str]] = frozenset({"GUIDED", "OFFBOARD"})
+    target_modes: ClassVar[frozenset[str]] = frozenset({"GUIDED"})
+    stop_modes: ClassVar[frozenset[str]] = frozenset({"RTL", "LAND", "SMART_RTL"})
     modes: ClassVar[dict[str, int]] = COPTER_MODES
     streams_before_offboard: ClassVar[bool] = False
 

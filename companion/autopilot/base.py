@@ -27,6 +27,11 @@ class Autopilot(ABC):
     offboard_mode: ClassVar[str]
     #: decoded mode names (``VehicleState.mode``) in which targets may be sent
     target_modes: ClassVar[frozenset[str]]
+    #: modes in which the vehicle returns or lands on its own (RTL, LAND, failsafes): the
+    #: companion stops and reports ``failsafe`` while the vehicle is in one
+    stop_modes: ClassVar[frozenset[str]] = frozenset()
+    #: the rate the current target is re-sent at, unless configured (``--stream-rate-hz``)
+    stream_rate_hz: ClassVar[float] = 4.0
     #: mode name -> custom_mode
     modes: ClassVar[Mapping[str, int]]
     #: False: stream targets only once ready (ArduCopter holds its position by itself).
@@ -53,10 +58,18 @@ class Autopilot(ABC):
         self, connected: bool, armed: bool, mode: str | None, has_position: bool
     ) -> tuple[str, str | None]:
         """``(state, why)``: "idle" when targets may be sent (armed in a target mode with a
-        position), else ``waiting_vehicle`` / ``waiting_guided`` and the reason."""
+        position), ``failsafe`` while the vehicle is in one of :attr:`stop_modes`, else
+        ``waiting_vehicle`` / ``waiting_guided`` and the reason. (The altitude rule,
+        :class:`companion.autopilot.altitude.AltitudeRule`, adds its own conditions.)"""
         want = self.offboard_mode
         if not connected:
             return "waiting_vehicle", "no heartbeat from the vehicle"
+        if mode in self.stop_modes:
+            return (
+                "failsafe",
+                f"vehicle in {mode} (returning or landing by itself): targets stopped until it "
+                f"is armed in {want} again",
+            )
         if mode not in self.target_modes:
             return "waiting_guided", f"vehicle in mode {mode}, targets are sent only in {want}"
         if not armed:
@@ -69,8 +82,9 @@ class Autopilot(ABC):
         return "idle", None
 
     def hold_down_m(self, altitude_m: float | None, ready_down_m: float) -> float:
-        """The NED down (m) to hold once ready: ``-altitude_m`` when one is configured
-        (``--altitude-m``), else the down the vehicle has when it becomes ready."""
+        """The NED down (m) to hold: ``-altitude_m`` when the hold altitude is known (configured,
+        announced or settled, :class:`~companion.autopilot.altitude.AltitudeRule`), else
+        ``ready_down_m`` (the vehicle's own down)."""
         if altitude_m is not None:
             return -altitude_m
         return ready_down_m
@@ -78,8 +92,8 @@ class Autopilot(ABC):
     def pre_offboard_target(self, position_ned: NED | None, altitude_m: float | None) -> NED | None:
         """The setpoint to stream while waiting for the offboard mode, or None for none.
 
-        With :attr:`streams_before_offboard` it is the vehicle's position at the altitude
-        :meth:`hold_down_m` gives; otherwise (ArduCopter) None.
+        With :attr:`streams_before_offboard` it is the vehicle's position at the hold altitude
+        (``altitude_m``, :meth:`hold_down_m`); otherwise (ArduCopter) None.
         """
         if not self.streams_before_offboard or position_ned is None:
             return None

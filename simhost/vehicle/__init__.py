@@ -10,7 +10,8 @@
   thread).
 * :mod:`~simhost.vehicle.messages`: :class:`VehicleMessages`, the vehicle-side message builders.
 * :mod:`~simhost.vehicle.personality` (base), :mod:`~simhost.vehicle.ardupilot`
-  (:class:`ArduCopter`) and :mod:`~simhost.vehicle.registry` (``PERSONALITIES``,
+  (:class:`ArduCopter`), :mod:`~simhost.vehicle.px4` (:class:`PX4`) and
+  :mod:`~simhost.vehicle.registry` (``PERSONALITIES``,
   :func:`get_personality`): what makes a vehicle behave like one autopilot.
 
 The MAVLink codec comes from :mod:`protocol.mavlink`; this package does not import pymavlink.
@@ -25,6 +26,7 @@ from simhost.vehicle.kinematics import SimVehicle
 from simhost.vehicle.loop import IoLoop
 from simhost.vehicle.messages import VehicleMessages
 from simhost.vehicle.personality import Personality, PrepareStep
+from simhost.vehicle.px4 import PX4
 from simhost.vehicle.registry import DEFAULT_PERSONALITY, PERSONALITIES, get_personality
 from simhost.vehicle.server import DEFAULT_GCS_UDP, VehicleServer
 
@@ -33,6 +35,7 @@ __all__ = [
     "DEFAULT_GCS_UDP",
     "DEFAULT_PERSONALITY",
     "PERSONALITIES",
+    "PX4",
     "ArduCopter",
     "Fleet",
     "IoLoop",

@@ -51,6 +51,10 @@ class ArduCopter(Personality):
         ),
     }
     flight_sw_version: ClassVar[int] = 0x04050000  # 4.5.0
+    offboard_mode: ClassVar[str] = "GUIDED"
+    hold_mode: ClassVar[str] = "LOITER"
+    rtl_mode: ClassVar[str] = "RTL"
+    land_mode: ClassVar[str] = "LAND"
 
     def mode_name(self, custom_mode: int) -> str:
         return copter_mode_name(custom_mode)
@@ -86,6 +90,14 @@ class ArduCopter(Personality):
 
     def takeoff_altitude_m(self, params: Sequence[float], home_alt_amsl_m: float) -> float:
         return params[6]  # param7: altitude above home
+
+    def mode_params(self, name: str) -> tuple[int, int | None]:
+        try:
+            return COPTER_MODES[name.upper()], None
+        except KeyError:
+            raise ValueError(
+                f"unknown ArduCopter mode {name!r}; known: {sorted(COPTER_MODES)}"
+            ) from None
 
     def prepare_steps(self, altitude_m: float, timeout_s: float) -> list[PrepareStep]:
         return [

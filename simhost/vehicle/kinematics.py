@@ -100,6 +100,7 @@ class SimVehicle:
         self._custom_mode = self.personality.initial_custom_mode
         self._disarmed_ground_since = time.monotonic()
         self._t0 = time.monotonic()
+        self.autopilot_state: dict[str, float] = {}  # the personality's per-vehicle memory
         self.targets_applied = 0
         self._counters: dict[str, int] = {
             "setpoints_received": 0,
@@ -209,15 +210,26 @@ class SimVehicle:
     # ------------------------------------------------------------------ commands
     # The personality decides (a MAV_RESULT); the vehicle applies the change under its lock.
     def set_mode(self, custom_mode: int) -> int:
-        result = self.personality.check_mode(custom_mode)
-        if result != mav.MAV_RESULT_ACCEPTED:
-            return result
         with self._cond:
-            self._custom_mode = custom_mode
-            if not self.personality.follows_targets(custom_mode):
-                self._hold_locked()
-            self._cond.notify_all()
+            result = self.personality.check_mode_change(self, custom_mode, time.monotonic())
+            if result != mav.MAV_RESULT_ACCEPTED:
+                return result
+            self.enter_mode_locked(custom_mode)
         return mav.MAV_RESULT_ACCEPTED
+
+    def enter_mode_locked(self, custom_mode: int, *, hold: bool = True) -> None:
+        """Switch mode (the caller holds the lock: a command, or the personality's own rules);
+        a mode that does not follow targets makes a moving vehicle hold (unless ``hold`` is
+        False: a takeoff keeps climbing)."""
+        self._custom_mode = custom_mode
+        if hold and not self.personality.follows_targets(custom_mode):
+            self._hold_locked()
+        self._cond.notify_all()
+
+    @property
+    def arrived(self) -> bool:
+        """At its applied target (always true for instant dynamics)."""
+        return self._arrived
 
     def arm(self, force: bool = False) -> int:
         with self._cond:
@@ -251,6 +263,7 @@ class SimVehicle:
                 return result
             target = (float(self._pos_ned[0]), float(self._pos_ned[1]), -float(altitude_m))
             self._set_target_locked(f32_tuple(target))
+            self.personality.on_takeoff(self)
         return mav.MAV_RESULT_ACCEPTED
 
     def _airborne_locked(self) -> bool:
@@ -262,6 +275,7 @@ class SimVehicle:
         """Handle one SET_POSITION_TARGET_LOCAL_NED; returns the outcome (a counter name)."""
         with self._cond:
             self._counters["setpoints_received"] += 1
+            self.personality.on_setpoint(self, time.monotonic())
             outcome = self._apply_locked(frame, type_mask, pos, yaw_rad)
             self._counters[outcome] = self._counters.get(outcome, 0) + 1
             return outcome
@@ -322,6 +336,7 @@ class SimVehicle:
     def tick(self, dt_s: float) -> None:
         """Advance kinematic dynamics by ``dt_s`` (no-op for instant)."""
         with self._cond:
+            self.personality.on_tick(self, time.monotonic())
             if (
                 self.auto_disarm_s is not None
                 and self._armed

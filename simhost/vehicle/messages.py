@@ -193,9 +193,7 @@ class VehicleMessages:
         if mid == mav.MSG_ID_SYS_STATUS:
             return self.sys_status(prearm_ok=True)
         if mid == mav.MSG_ID_EXTENDED_SYS_STATE:
-            return self.extended_sys_state(
-                mav.MAV_LANDED_STATE_IN_AIR if v.flying else mav.MAV_LANDED_STATE_ON_GROUND
-            )
+            return self.extended_sys_state(p.landed_state(v.flying, v.custom_mode))
         if mid == mav.MSG_ID_LOCAL_POSITION_NED:
             pos = v.position_ned
             vel = v.velocity_ned

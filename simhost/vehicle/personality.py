@@ -19,10 +19,12 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar
 
 from protocol import mavlink as mav
+from protocol.autopilot_modes import MAV_LANDED_STATE_IN_AIR, MAV_LANDED_STATE_ON_GROUND
 from simhost.vehicle.messages import CAPABILITIES
 
 if TYPE_CHECKING:
     from protocol.mavlink import MavlinkLink
+    from simhost.vehicle.kinematics import SimVehicle
 
 
 @dataclass(frozen=True)
@@ -59,6 +61,14 @@ class Personality(ABC):
     #: AUTOPILOT_VERSION fields
     capabilities: ClassVar[int] = CAPABILITIES
     flight_sw_version: ClassVar[int] = 0
+    #: the mode that follows position targets, and those a ground station (or a fault) uses to
+    #: hold position, return to launch and land (names of :attr:`modes`)
+    offboard_mode: ClassVar[str]
+    hold_mode: ClassVar[str]
+    rtl_mode: ClassVar[str]
+    land_mode: ClassVar[str]
+    #: COMMAND_ACK.command answering the SET_MODE message (ArduPilot: 11, the message id)
+    set_mode_ack_command: ClassVar[int] = mav.MSG_ID_SET_MODE
 
     @property
     def initial_custom_mode(self) -> int:
@@ -86,11 +96,33 @@ class Personality(ABC):
         """HEARTBEAT.system_status: ACTIVE flying, STANDBY on the ground."""
         return mav.MAV_STATE_ACTIVE if flying else mav.MAV_STATE_STANDBY
 
+    def landed_state(self, flying: bool, custom_mode: int) -> int:
+        """EXTENDED_SYS_STATE.landed_state: IN_AIR flying, ON_GROUND otherwise."""
+        return MAV_LANDED_STATE_IN_AIR if flying else MAV_LANDED_STATE_ON_GROUND
+
     # ---- rules (a MAV_RESULT each) --------------------------------------------------------------
     def check_mode(self, custom_mode: int) -> int:
         """May the vehicle switch to ``custom_mode``? (unknown numbers FAILED)"""
         known = custom_mode in self.modes.values()
         return mav.MAV_RESULT_ACCEPTED if known else mav.MAV_RESULT_FAILED
+
+    # ---- per-vehicle rules: called by SimVehicle under its lock, state in v.autopilot_state ---
+    def check_mode_change(self, v: SimVehicle, custom_mode: int, now_s: float) -> int:
+        """May vehicle ``v`` switch to ``custom_mode`` now? (default: :meth:`check_mode`)"""
+        return self.check_mode(custom_mode)
+
+    def on_setpoint(self, v: SimVehicle, now_s: float) -> None:
+        """A SET_POSITION_TARGET_LOCAL_NED for ``v`` arrived (any mode, before it is checked)."""
+        return None
+
+    def on_takeoff(self, v: SimVehicle) -> None:
+        """``v`` accepted a NAV_TAKEOFF (its climb target is set)."""
+        return None
+
+    def on_tick(self, v: SimVehicle, now_s: float) -> None:
+        """Every loop tick (50 Hz): the autopilot's own mode changes (failsafes, end of a
+        takeoff) go here, through ``v.enter_mode_locked``."""
+        return None
 
     def check_arm(self, *, airborne: bool, force: bool) -> int:
         """May the vehicle arm? (the simulated pre-arm checks always pass)"""
@@ -120,9 +152,21 @@ class Personality(ABC):
 
     # ---- the ground station's side ------------------------------------------------------------
     @abstractmethod
+    def mode_params(self, name: str) -> tuple[int, int | None]:
+        """DO_SET_MODE param2 and param3 (None: not sent) selecting mode ``name``; ValueError
+        naming the known modes."""
+
+    def command_mode(self, link: MavlinkLink, name: str, timeout_s: float = 2.0) -> int:
+        """Ask for mode ``name`` over a ground-station link (DO_SET_MODE); the COMMAND_ACK."""
+        main, sub = self.mode_params(name)
+        return link.set_custom_mode(main, sub, timeout_s=timeout_s)
+
+    @abstractmethod
     def prepare_steps(self, altitude_m: float, timeout_s: float) -> list[PrepareStep]:
         """What a ground station sends, in order, to get a vehicle of this autopilot airborne at
-        ``altitude_m`` and following position targets (each step waits up to ``timeout_s``)."""
+        ``altitude_m`` and following position targets (each step waits up to ``timeout_s``).
+        :meth:`simhost.conductor.Conductor.prepare_vehicles` runs step 1 on every vehicle,
+        then step 2 on every vehicle, and so on."""
 
 
 def finite_altitude(altitude_m: float, max_altitude_m: float) -> bool:

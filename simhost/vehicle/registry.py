@@ -5,9 +5,11 @@ from __future__ import annotations
 
 from simhost.vehicle.ardupilot import ArduCopter
 from simhost.vehicle.personality import Personality
+from simhost.vehicle.px4 import PX4
 
 PERSONALITIES: dict[str, type[Personality]] = {
     ArduCopter.name: ArduCopter,
+    PX4.name: PX4,
 }
 DEFAULT_PERSONALITY = ArduCopter.name
 

@@ -13,6 +13,7 @@ import itertools
 import math
 import selectors
 import socket
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -88,6 +89,9 @@ class VehicleServer:
         self._next_due: dict[int, float] = {}
         self._started = False
         self.clients_served = 0
+        # fault injection: a received message for which this returns False is dropped unseen
+        # (not logged, not handled; counted ``dropped_by_filter``)
+        self.inbound_filter: Callable[[Any], bool] | None = None
 
     @property
     def counters(self) -> dict[str, int]:
@@ -206,6 +210,9 @@ class VehicleServer:
             if isinstance(item, BadPacket):
                 self._on_bad(item)
             else:
+                if self.inbound_filter is not None and not self.inbound_filter(item):
+                    self.vehicle.count("dropped_by_filter")
+                    continue
                 if self.tlog is not None:
                     self.tlog.write(item.get_msgbuf())
                 self._handle(cid, item)
@@ -361,7 +368,10 @@ class VehicleServer:
             self._reply(
                 cid,
                 self._messages.command_ack(
-                    mav.MSG_ID_SET_MODE, result, msg.get_srcSystem(), msg.get_srcComponent()
+                    self.personality.set_mode_ack_command,
+                    result,
+                    msg.get_srcSystem(),
+                    msg.get_srcComponent(),
                 ),
             )
         elif mid == mav.MSG_ID_REQUEST_DATA_STREAM:
