@@ -109,6 +109,25 @@ def tlog_distinct_targets(out: Path) -> dict[int, int]:
     return {s: len(v) for s, v in seen.items()}
 
 
+def tlog_companion_setpoints(out: Path) -> list[tuple[float, int, tuple[float, float, float]]]:
+    """Every SET_POSITION_TARGET_LOCAL_NED a companion (compid 191) sent, as ``(unix time,
+    sysid, (x, y, z))`` from ``mission.tlog``."""
+    from protocol.mavlink import read_tlog
+
+    rows = []
+    for rec in read_tlog(out / "mission.tlog"):
+        m = rec.msg
+        if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and m.get_srcComponent() == 191:
+            rows.append((rec.t_s, int(m.get_srcSystem()), (float(m.x), float(m.y), float(m.z))))
+    return rows
+
+
+def target_altitudes(out: Path) -> tuple[float, float] | None:
+    """(lowest, highest) altitude (-z) of every companion setpoint in ``mission.tlog``."""
+    zs = [xyz[2] for _, _, xyz in tlog_companion_setpoints(out)]
+    return (-max(zs), -min(zs)) if zs else None
+
+
 def undisturbed_error_m(rep: dict[str, Any]) -> float:
     """Final max error of the undisturbed mission: the plan's float32 prediction."""
     from simhost.report import max_distance_m

@@ -29,6 +29,8 @@ from simhost.mission import (
     SensorConfig,
     run_mission,
 )
+from simhost.report import report_passed
+from simhost.vehicle.registry import DEFAULT_PERSONALITY, PERSONALITIES
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -42,6 +44,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--schedule", metavar="FILE", help="load the schedule instead of planning")
     p.add_argument("--rounds", type=int, help="rounds (N_adj) of the schedule [30]")
     p.add_argument("--dynamics", choices=("instant", "kinematic"), default="instant")
+    p.add_argument(
+        "--autopilot",
+        choices=sorted(PERSONALITIES),
+        default=DEFAULT_PERSONALITY,
+        help="the simulated vehicles' autopilot (modes, preparation, OFFBOARD rules) "
+        f"[{DEFAULT_PERSONALITY}]",
+    )
     p.add_argument("--noise-deg", type=float, default=0.0, help="bearing noise std, degrees [0]")
     p.add_argument(
         "--miss-probability", type=float, default=0.0, help="chance a signal is missed [0]"
@@ -124,7 +133,9 @@ def config_from_args(args: argparse.Namespace) -> MissionConfig:
             extra_args=tuple(args.companion_arg),
             timeout_s=args.companion_timeout_s,
         ),
-        fleet=FleetConfig(dynamics=args.dynamics, altitude_m=args.altitude_m),
+        fleet=FleetConfig(
+            dynamics=args.dynamics, altitude_m=args.altitude_m, autopilot=args.autopilot
+        ),
         conductor=ConductorConfig(
             round_timeout_s=args.round_timeout_s, resend_after_s=args.resend_after_s
         ),
@@ -170,9 +181,13 @@ def run(args: argparse.Namespace) -> int:
                 "final_max_error_m": s["final_max_error_m"],
                 "max_live_vs_planned_m": s["max_live_vs_planned_m"],
                 "late_reports": s["late_reports"],
+                "max_altitude_error_m": s.get("max_altitude_error_m"),
+                "altitude_ok": s.get("altitude_ok"),
                 "wall_s": round(rep["timings"]["total_s"], 2),
             }
         ),
         flush=True,
     )
-    return 0 if rep.get("complete") and s["late_reports"] == 0 else 3
+    if s.get("altitude_ok") is False:
+        print(f"emcon-simhost mission: {s['altitude_problem']}", file=sys.stderr)
+    return 0 if report_passed(rep) else 3

@@ -7,7 +7,10 @@ The report is a plain JSON-able dict built by :func:`build_report` from a finish
 * ``desired_xy``, ``initial_xy``, ``planned_final_xy``, ``live_final_xy``: lists of ``[x, y]``
   (formation frame, metres), row k is FY0k;
 * ``rounds``: list of ``{"round", "emitters", "receivers", "live_xy", "planned_xy",
-  "max_live_vs_planned_m", "max_error_m", ...}``;
+  "max_live_vs_planned_m", "max_error_m", "live_alt_m", ...}``;
+* ``mission_altitude_m``: the altitude every vehicle must hold (within
+  :data:`ALTITUDE_TOLERANCE_M`, checked on ``live_alt_m`` of every round except the drones a
+  fault sent away, ``altitude_exempt``: ``{uav: from round}``);
 * ``config``, ``timings``, ``counters``, ``identifications``, ``summary`` (free-form dicts).
 
 No I/O except the two ``write_*`` helpers.
@@ -32,6 +35,7 @@ if TYPE_CHECKING:
     from simhost.mission import MissionConfig, MissionPlan
 
 REPORT_SCHEMA = 1
+ALTITUDE_TOLERANCE_M = 0.1  # every vehicle within this of the mission altitude, every round
 
 
 def formation_of(report: Mapping[str, Any]) -> Formation:
@@ -90,7 +94,46 @@ def summarise(report: Mapping[str, Any]) -> dict[str, Any]:
     out["max_live_vs_planned_m"] = float(max(per_round)) if per_round else None
     out["rounds_completed"] = len(report.get("rounds", []))
     out["late_reports"] = sum(len(r.get("late", [])) for r in report.get("rounds", []))
+    out.update(altitude_check(report))
     return out
+
+
+def altitude_check(report: Mapping[str, Any]) -> dict[str, Any]:
+    """Every vehicle within :data:`ALTITUDE_TOLERANCE_M` of ``mission_altitude_m`` at the end
+    of every round (``live_alt_m``), except drones in ``altitude_exempt`` from their round on.
+
+    ``altitude_ok`` is None when the report has no altitudes (nothing to check), else a bool;
+    ``max_altitude_error_m`` the largest deviation; ``altitude_problem`` names the worst drone and
+    round when the check fails."""
+    target = report.get("mission_altitude_m")
+    exempt = {int(k): int(r) for k, r in (report.get("altitude_exempt") or {}).items()}
+    worst: tuple[float, int, int, float] | None = None  # (error, round, uav, altitude)
+    for r in report.get("rounds", []):
+        alts = r.get("live_alt_m")
+        if target is None or alts is None:
+            continue
+        for k, a in enumerate(alts):
+            if k in exempt and r["round"] >= exempt[k]:
+                continue
+            err = abs(float(a) - float(target))
+            if worst is None or err > worst[0]:
+                worst = (err, int(r["round"]), k, float(a))
+    if worst is None:
+        return {"max_altitude_error_m": None, "altitude_ok": None, "altitude_problem": None}
+    ok = worst[0] <= ALTITUDE_TOLERANCE_M
+    problem = None
+    if not ok:
+        problem = (
+            f"wrong altitude: FY{worst[2]:02d} at {worst[3]:.3f} m after round {worst[1]}, "
+            f"the mission altitude is {float(target):g} m (tolerance {ALTITUDE_TOLERANCE_M:g} m)"
+        )
+    return {"max_altitude_error_m": worst[0], "altitude_ok": ok, "altitude_problem": problem}
+
+
+def report_passed(report: Mapping[str, Any]) -> bool:
+    """All rounds ran, no round report was lost, and no vehicle left the mission altitude."""
+    s = report.get("summary") or summarise(report)
+    return bool(report.get("complete")) and s["late_reports"] == 0 and s["altitude_ok"] is not False
 
 
 def build_report(
@@ -107,6 +150,7 @@ def build_report(
     link_counters: dict[int, dict[str, int]],
     tlog_setpoints: dict[int, int],
     latest_status: dict[int, Any],
+    altitude_exempt: Mapping[int, int] | None = None,
 ) -> dict[str, Any]:
     """The ``report.json`` dict of a mission: plan, rounds, final positions, counters, summary."""
     from simhost.conductor import score_identification
@@ -149,6 +193,11 @@ def build_report(
                 "max_error_m": res.max_error_m,
                 "planned_max_error_m": max_distance_m(pred, desired),
                 "wall_s": res.wall_s,
+                **(
+                    {"live_alt_m": np.asarray(res.live_alt_m).tolist()}
+                    if res.live_alt_m is not None
+                    else {}
+                ),
             }
         )
     setpoints = {
@@ -169,6 +218,8 @@ def build_report(
         "planned_final_xy": np.asarray(planned_final).tolist(),
         "planned_mission_final_xy": plan.predicted_xy[-1].tolist(),
         "live_final_xy": np.asarray(live_final).tolist(),
+        "mission_altitude_m": cfg.fleet.altitude_m,
+        "altitude_exempt": {str(k): int(r) for k, r in sorted((altitude_exempt or {}).items())},
         "rounds": rounds_out,
         "timings": timings,
         "counters": {
@@ -267,6 +318,15 @@ def render_markdown(report: Mapping[str, Any]) -> str:
             f" (final {summary.get('final_live_vs_planned_m', float('nan')):.3e} m)"
         )
     out.append(f"- late or missing round reports: {summary.get('late_reports', 0)}")
+    if summary.get("altitude_ok") is not None:
+        if summary["altitude_ok"]:
+            out.append(
+                f"- altitude: every vehicle within {ALTITUDE_TOLERANCE_M:g} m of "
+                f"{report.get('mission_altitude_m'):g} m after every round (largest deviation "
+                f"{summary['max_altitude_error_m']:.3e} m)"
+            )
+        else:
+            out.append(f"- **altitude: FAILED**, {summary['altitude_problem']}")
     if timings:
         out.append("- timings: " + ", ".join(f"{k} {v:.2f} s" for k, v in timings.items()))
     out += [

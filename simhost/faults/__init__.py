@@ -13,6 +13,16 @@ reliability checks), seeded and scheduled by round so a run can be repeated exac
 * ``--fault-observations loss=P,dup=P,delay=P,stale=P,reorder=P[,delay_max_s=S]``
   (:mod:`.observations`): lose, duplicate, delay, replay observations; reorder announcements.
 * ``--fuzz-zenoh N`` (:mod:`.fuzz`): N malformed payloads per key before every round.
+* ``--boot-order companions-first`` (:mod:`.boot`): companions up and connected before takeoff.
+* ``--gcs-streams K@R[:stop|slow|interval]`` (:mod:`.streams`): a ground station changes vehicle
+  K's stream rates.
+* ``--mode-change K@R[:MODE]`` (:mod:`.modes`): LOITER (or MODE) for 1 s, then back.
+* ``--rtl K@R`` (:mod:`.rtl`): vehicle K sent home; its companion must stop and say so.
+* ``--setpoint-loss K@R[:SECONDS]`` (:mod:`.setpoints`): vehicle K gets no setpoint for a while.
+
+Flight-controller faults act through the conductor's ground-station links
+(:meth:`simhost.conductor.Conductor.gcs_link`) with the vehicles' personality's mode numbers
+(:mod:`.vehicle_ops`).
 
 The conductor re-sends a round's announcement and the missing receivers' observations every
 ``--resend-after-s`` while reports are missing; companions drop the copies as duplicates.
@@ -36,11 +46,16 @@ from simhost.faults.base import (
     FaultSpecError,
     RowKind,
 )
+from simhost.faults.boot import BootOrder
 from simhost.faults.cut import CutMavlink
 from simhost.faults.fuzz import ZenohFuzz
 from simhost.faults.kill import KillCompanion
+from simhost.faults.modes import ModeChange
 from simhost.faults.observations import ObservationFaults
 from simhost.faults.router import RestartRouter
+from simhost.faults.rtl import RtlMidMission
+from simhost.faults.setpoints import SetpointLoss
+from simhost.faults.streams import GcsStreams
 
 #: Every fault kind, in the order of their options and of their actions within a round.
 FAULTS: tuple[type[Fault], ...] = (
@@ -50,11 +65,17 @@ FAULTS: tuple[type[Fault], ...] = (
     RestartRouter,
     ObservationFaults,
     ZenohFuzz,
+    BootOrder,
+    GcsStreams,
+    ModeChange,
+    RtlMidMission,
+    SetpointLoss,
 )
 
 __all__ = [
     "FAULTS",
     "AttackMavlink",
+    "BootOrder",
     "CompanionControl",
     "CutMavlink",
     "Evidence",
@@ -62,10 +83,14 @@ __all__ = [
     "FaultContext",
     "FaultSet",
     "FaultSpecError",
+    "GcsStreams",
     "KillCompanion",
+    "ModeChange",
     "ObservationFaults",
     "RestartRouter",
     "RowKind",
+    "RtlMidMission",
+    "SetpointLoss",
     "ZenohFuzz",
     "add_arguments",
     "config_values",

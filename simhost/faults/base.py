@@ -7,9 +7,10 @@ A fault is one class (one module under :mod:`simhost.faults`) holding every form
   :attr:`Fault.help`, :attr:`Fault.repeatable`) and :meth:`Fault.parse` (option text -> instance,
   :class:`FaultSpecError` naming the option otherwise);
 * :meth:`Fault.check` against the mission (drones, rounds, signing, router);
-* its actions: :meth:`Fault.install` (once, before the first round: filters on the sensor's and
-  the conductor's hook points, sessions), :meth:`Fault.before_round` and
-  :meth:`Fault.after_round`, :meth:`Fault.close`;
+* its actions: :meth:`Fault.before_prepare` (before the vehicles are prepared: the boot
+  order), :meth:`Fault.install` (once, before the first round: filters on the sensor's and the
+  conductor's hook points, sessions), :meth:`Fault.before_round` and :meth:`Fault.after_round`,
+  :meth:`Fault.close`;
 * what it leaves in ``report.json`` (:meth:`Fault.report`, :meth:`Fault.counters`, records
   through :meth:`FaultContext.record`);
 * the reliability campaign's checks of its rows (:attr:`Fault.rows`, :meth:`Fault.evaluate`).
@@ -198,6 +199,10 @@ class Fault:
     def check(self, n_drones: int, n_rounds: int, cfg: MissionConfig) -> None:
         """Raise :class:`FaultSpecError` when the fault does not fit the mission."""
 
+    def before_prepare(self, ctx: FaultContext) -> None:
+        """Before the ground station prepares the vehicles (arm, takeoff): the companions are
+        spawned but may not be up yet."""
+
     def install(self, ctx: FaultContext) -> None:
         """Before the first round: reset state, put filters on hook points, open sessions."""
 
@@ -209,6 +214,11 @@ class Fault:
 
     def counters(self) -> dict[str, int]:
         """Injection counts for ``report.faults.injected`` (names unique across faults)."""
+        return {}
+
+    def altitude_exempt(self) -> dict[int, int]:
+        """Drones this fault sends away from the mission altitude (RTL, LAND): ``{uav: from
+        round}``, left out of the report's altitude check from that round on."""
         return {}
 
     def close(self) -> None:
@@ -245,6 +255,10 @@ class FaultSet:
         for f in self.faults:
             f.check(n_drones, n_rounds, cfg)
 
+    def before_prepare(self, ctx: FaultContext) -> None:
+        for f in self.faults:
+            f.before_prepare(ctx)
+
     def install(self, ctx: FaultContext) -> None:
         """Install every fault and hook the set onto ``ctx.conductor``'s round start and end
         (once: a second call does nothing)."""
@@ -270,6 +284,13 @@ class FaultSet:
         out: dict[str, int] = {}
         for f in self.faults:
             out.update(f.counters())
+        return out
+
+    def altitude_exempt(self) -> dict[int, int]:
+        out: dict[int, int] = {}
+        for f in self.faults:
+            for k, r in f.altitude_exempt().items():
+                out[k] = min(r, out.get(k, r))
         return out
 
     def close(self) -> None:

@@ -20,6 +20,7 @@ from protocol.ids import DEFAULT_BASE_PORT, vehicle_url
 if TYPE_CHECKING:
     from simhost.faults import Fault
     from simhost.sensor import SensorModel
+    from simhost.vehicle.personality import Personality
 
 DEFAULT_ZENOH_PORT = 7447
 
@@ -88,7 +89,14 @@ class FleetConfig:
     """The simulated vehicles."""
 
     dynamics: str = "instant"  # "instant" | "kinematic"
-    altitude_m: float = 10.0  # take-off altitude
+    altitude_m: float = 10.0  # take-off altitude, the mission altitude every vehicle holds
+    autopilot: str = "ardupilot"  # the vehicles' personality (simhost.vehicle.PERSONALITIES)
+
+    def personality(self) -> Personality:
+        """A new personality object of :attr:`autopilot` (ValueError naming the known ones)."""
+        from simhost.vehicle.registry import get_personality
+
+        return get_personality(self.autopilot)
 
 
 @dataclass(frozen=True)
@@ -176,6 +184,7 @@ class MissionConfig:
             "formation": {"radius_m": self.formation.radius_m, "n_circle": self.formation.n_circle},
             "resend_after_s": self.conductor.resend_after_s,
             **config_values(self.faults.faults),
+            "autopilot": self.fleet.autopilot,
         }
         if s.seed != p.seed:
             d["sensor_seed"] = s.seed

@@ -195,6 +195,7 @@ class Mission:
             tlog=self.tlog,
             gcs_udp=cfg.network.gcs_udp_address(),
             host=cfg.network.vehicle_host,
+            personality=cfg.fleet.personality(),
         )
         self._stack.callback(self._read_fleet)  # after the fleet is closed
         self._stack.callback(self.fleet.close)  # before the session: no packet after the counts
@@ -234,6 +235,7 @@ class Mission:
                 else get_explore_mode(cfg.plan.explore).default_resend_after_s
             ),
             events=self.events,
+            altitude_m=cfg.fleet.altitude_m,
         )
         self._stack.callback(self.conductor.close)
         self.conductor.start()
@@ -294,16 +296,29 @@ class Mission:
     # ---- ready -----------------------------------------------------------------------------
 
     def wait_ready(self) -> None:
-        """Vehicles GUIDED, armed, at altitude; every companion alive, ready and subscribed."""
+        """Vehicles armed in their offboard mode (ArduPilot GUIDED, PX4 OFFBOARD) at altitude;
+        every companion alive, ready and subscribed. Faults that act before the takeoff
+        (``--boot-order``) run first."""
         cfg, conductor, n = self.cfg, self.conductor, self.n_drones
         assert conductor is not None and self.companions is not None
+        assert self.fault_context is not None
+        self.faults.before_prepare(self.fault_context)
         t = time.monotonic()
         urls = {k: cfg.network.vehicle_url(k) for k in range(n)}
+        personality = self.fleet.personality
         conductor.prepare_vehicles(
-            urls, altitude_m=cfg.fleet.altitude_m, signing_key=self.signing_key
+            urls,
+            altitude_m=cfg.fleet.altitude_m,
+            signing_key=self.signing_key,
+            personality=personality,
+            # PX4's OFFBOARD step waits for the companions' setpoints: as long as they may take
+            timeout_s=max(10.0, cfg.companions.timeout_s),
         )
         self.timings["prepare_vehicles_s"] = time.monotonic() - t
-        self.say(f"vehicles armed, GUIDED, at {cfg.fleet.altitude_m:g} m")
+        self.say(
+            f"vehicles ({personality.name}) armed, {personality.offboard_mode}, at "
+            f"{cfg.fleet.altitude_m:g} m"
+        )
 
         t = time.monotonic()
         timeout_s = cfg.companions.timeout_s
@@ -371,6 +386,7 @@ class Mission:
             link_counters=self._final["links"],
             tlog_setpoints=tlog_setpoints(self.out / "mission.tlog"),
             latest_status=dict(conductor.latest.items()) if conductor else {},
+            altitude_exempt=self.faults.altitude_exempt(),
         )
         if not self.faults.empty:
             rep["faults"] = self.faults.report(FAULTS)
