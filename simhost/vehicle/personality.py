@@ -139,6 +139,11 @@ class Personality(ABC):
         """May the vehicle take off to ``altitude_m`` above its start now?"""
 
     # ---- command parameters -------------------------------------------------------------------
+    def command_params_ok(self, command: int, params: Sequence[float]) -> bool:
+        """May COMMAND_LONG/INT ``command`` with these params 1..7 be handled (else DENIED)?
+        ArduPilot: params 1..4 must be finite."""
+        return all(math.isfinite(x) for x in params[:4])
+
     def mode_of_command(self, params: Sequence[float]) -> int | None:
         """custom_mode of a DO_SET_MODE (param1 base mode, param2.. custom mode), or None when
         the command does not ask for a custom mode (DENIED)."""

@@ -64,7 +64,7 @@ _LAND = PX4_MODES["AUTO.LAND"]
 _MISSION = PX4_MODES["AUTO.MISSION"]
 _READY = PX4_MODES["AUTO.READY"]  # reported, never selectable ("Unsupported auto mode")
 _MANUAL_INPUT = frozenset(
-    PX4_MODES[m] for m in ("MANUAL", "ALTCTL", "POSCTL", "ACRO", "STABILIZED")
+    PX4_MODES[m] for m in ("MANUAL", "ALTCTL", "POSCTL", "ACRO", "STABILIZED", "RATTITUDE")
 )
 _STABILIZED = frozenset(PX4_MODES[m] for m in ("MANUAL", "ALTCTL", "POSCTL", "STABILIZED"))
 MIS_TAKEOFF_ALT_M = 2.5  # PX4's default takeoff altitude (param MIS_TAKEOFF_ALT)
@@ -169,7 +169,14 @@ class PX4(Personality):
             return mav.MAV_RESULT_TEMPORARILY_REJECTED
         return mav.MAV_RESULT_ACCEPTED
 
+    def command_params_ok(self, command: int, params: Sequence[float]) -> bool:
+        """PX4 takes NaN for "unused" / "current" (MAVSDK sends NaN in every unused param); the
+        rules below read only the params they need."""
+        return True
+
     def mode_of_command(self, params: Sequence[float]) -> int | None:
+        if not (math.isfinite(params[0]) and math.isfinite(params[1])):
+            return None
         base = int(params[0])
         if base & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             main = int(params[1])

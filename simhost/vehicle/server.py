@@ -389,7 +389,7 @@ class VehicleServer:
     def _command(self, cid: int, command: int, p: tuple[float, ...]) -> int:
         v = self.vehicle
         v.count("commands")
-        if not all(math.isfinite(x) for x in p[:4]):
+        if not self.personality.command_params_ok(command, p):
             return mav.MAV_RESULT_DENIED
         if command == mav.MAV_CMD_DO_SET_MODE:
             custom_mode = self.personality.mode_of_command(p)

@@ -7,7 +7,9 @@ import pytest
 
 from protocol import autopilot_modes as am
 from protocol import mavlink as mav
+from protocol.autopilot_modes import PX4_MODES, px4_custom_mode
 from protocol.mavlink._dialect import mavlink2
+from simhost.vehicle import PX4 as PX4Vehicle
 
 pytestmark = pytest.mark.contract
 
@@ -43,3 +45,21 @@ def test_pack_builds_any_message_and_refuses_unknown_names() -> None:
         enc.pack("not_a_message")
     with pytest.raises(ValueError, match="ATTITUDE"):
         enc.pack("ATTITUDE")
+
+
+def test_px4_modes_match_pymavlink() -> None:
+    """pymavlink's own PX4 table (``mavutil.px4_map``: name -> (base_mode, main, sub)) names the
+    same numbers, and the base modes it sends are the flags the simulated PX4 reports."""
+    from pymavlink import mavutil
+
+    p = PX4Vehicle()
+    auto = ("LOITER", "MISSION", "RTL", "LAND", "TAKEOFF")
+    ours = {**{n: f"AUTO.{n}" for n in auto}, "FOLLOWME": "AUTO.FOLLOW_TARGET"}
+    for name, (base, main, sub) in mavutil.px4_map.items():
+        if name == "RTGS":  # deprecated, not in PX4 any more
+            continue
+        custom = px4_custom_mode(main, sub)
+        assert PX4_MODES[ours.get(name, name)] == custom, name
+        flags = p.base_mode(custom, armed=False)
+        if name != "POSCTL":  # PX4 reports POSCTL with GUIDED too ("TODO: is POSCTL GUIDED?")
+            assert flags == base, (name, flags, base)

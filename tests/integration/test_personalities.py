@@ -11,7 +11,7 @@ from typing import ClassVar
 import pytest
 import zenoh
 
-from companion.autopilot import ArduPilot
+from companion.autopilot import PX4, ArduPilot
 from companion.fc import FlightController
 from protocol import mavlink as mav
 from protocol.geometry import PAPER_FORMATION
@@ -111,38 +111,38 @@ def test_conductor_names_the_refused_step(conductor: tuple[Fleet, Conductor]) ->
     assert fleet[0].mode == "LOITER" and fleet[0].armed and fleet[0].altitude_m == 0.0
 
 
-class _Prestreaming(ArduPilot):
-    name: ClassVar[str] = "prestreaming"
-    streams_before_offboard: ClassVar[bool] = True
-
-
-@pytest.mark.parametrize("autopilot", [ArduPilot(), _Prestreaming()], ids=lambda a: a.name)
-def test_pre_offboard_hook(autopilot: ArduPilot) -> None:
-    """Before the vehicle is ready, a prestreaming autopilot streams its position at the hold
-    altitude (the vehicle, disarmed, ignores it); ArduPilot sends nothing."""
-    v = SimVehicle(3, (0.0, 0.0))
-    v.place((2.0, -1.0, 0.0))
+@pytest.mark.parametrize("autopilot", [ArduPilot(), PX4()], ids=lambda a: a.name)
+def test_pre_offboard_streams_only_airborne_outside_the_offboard_mode(autopilot: ArduPilot) -> None:
+    """PX4 (streams before OFFBOARD): nothing while disarmed on the ground; armed, airborne and
+    settled in another mode it streams the vehicle's position at the hold altitude (ignored by
+    the vehicle there), and follows the vehicle when a pilot moves it; ArduPilot sends nothing."""
+    v = SimVehicle(3, (0.0, 0.0), altitude_m=0.0)
     with VehicleServer(v, free_port()) as srv:
         fc = FlightController(f"tcp:127.0.0.1:{srv.port}", 3, autopilot=autopilot)
         fc.start()
         try:
             fc.link.wait_state(lambda s: s.position_ned is not None, 3.0)
-            assert not fc.readiness().ready
-            sent = fc.pre_offboard(10.0)
-            assert fc.pre_offboard(10.0) is False  # already streaming: once
+            time.sleep(1.2)  # an EXTENDED_SYS_STATE (ON_GROUND) arrived
+            assert not fc.readiness().ready and fc.pre_offboard() is False  # landed, disarmed
+            v.arm()
+            v.place((2.0, -1.0, -10.0))  # airborne, hovering in the boot mode (not offboard)
+            deadline = time.monotonic() + 5.0
+            sent = False
+            while not sent and time.monotonic() < deadline:
+                sent = fc.pre_offboard()
+                time.sleep(0.05)
+            assert fc.pre_offboard() is False  # already streaming this one
             if autopilot.streams_before_offboard:
-                deadline = time.monotonic() + 3.0
-                while v.counters["setpoints_received"] < 2 and time.monotonic() < deadline:
-                    time.sleep(0.01)
-            else:
+                v.place((4.0, -1.0, -10.0))  # a pilot moved it: the setpoint follows
+                assert fc.link.wait_state(lambda s: s.position_ned[0] == 4.0, 2.0)
+                assert fc.pre_offboard() is True
                 time.sleep(0.3)
             received = v.counters["setpoints_received"]
         finally:
             fc.close()
     if autopilot.streams_before_offboard:
-        assert sent and fc.current_target == (2.0, -1.0, -10.0)
-        assert received >= 2  # sent, then streamed at 4 Hz
-        assert v.counters["setpoints_ignored_not_guided"] == received
-        assert tuple(v.position_ned) == (2.0, -1.0, 0.0)
+        assert sent and fc.current_target == (4.0, -1.0, -10.0)
+        assert fc.altitude.source == "settled" and fc.hold_altitude_m() == 10.0
+        assert received >= 3 and v.counters["setpoints_ignored_not_guided"] == received
     else:
         assert not sent and fc.current_target is None and received == 0

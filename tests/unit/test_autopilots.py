@@ -1,6 +1,7 @@
 """Autopilot personalities on both sides: the companion's (:mod:`companion.autopilot`) and the
 simulated vehicles' (:mod:`simhost.vehicle`). Rules and tables are checked against ArduCopter's
-documented numbers; the behaviour over real sockets is in tests/integration."""
+and PX4's documented numbers (and pymavlink's PX4 mode table); the behaviour over real sockets is
+in tests/integration."""
 
 from __future__ import annotations
 
@@ -8,11 +9,19 @@ import math
 
 import pytest
 
-from companion.autopilot import AUTOPILOTS, ArduPilot, Autopilot, get_autopilot
+from companion.autopilot import (
+    AUTOPILOTS,
+    PX4,
+    ArduPilot,
+    Autopilot,
+    autopilot_for_heartbeat,
+    get_autopilot,
+)
 from companion.cli import build_parser, config_from_args
 from protocol import mavlink as mav
-from protocol.autopilot_modes import COPTER_MODES, decode_mode_name
+from protocol.autopilot_modes import COPTER_MODES, PX4_MODES, decode_mode_name, px4_custom_mode
 from simhost.vehicle import PERSONALITIES, ArduCopter, get_personality
+from simhost.vehicle import PX4 as PX4Vehicle
 
 pytestmark = pytest.mark.unit
 
@@ -21,9 +30,16 @@ pytestmark = pytest.mark.unit
 
 
 def test_registry_names_match_on_both_sides() -> None:
-    assert set(AUTOPILOTS) == set(PERSONALITIES) == {"ardupilot"}
+    assert set(AUTOPILOTS) == set(PERSONALITIES) == {"ardupilot", "px4"}
     assert isinstance(get_autopilot("ardupilot"), ArduPilot)
     assert isinstance(get_personality("ardupilot"), ArduCopter)
+    assert isinstance(get_autopilot("px4"), PX4)
+    assert isinstance(get_personality("px4"), PX4Vehicle)
+    for name in AUTOPILOTS:  # the two sides agree on the HEARTBEAT.autopilot of each name
+        assert get_autopilot(name).mav_autopilot == get_personality(name).mav_autopilot
+    assert isinstance(autopilot_for_heartbeat(3), ArduPilot)
+    assert isinstance(autopilot_for_heartbeat(12), PX4)
+    assert autopilot_for_heartbeat(0) is None
     with pytest.raises(ValueError, match="ardupilot"):
         get_autopilot("betaflight")
     with pytest.raises(ValueError, match="ardupilot"):
@@ -58,6 +74,33 @@ def test_ardupilot_readiness_wants_armed_guided_with_a_position() -> None:
         "no LOCAL_POSITION_NED from the vehicle yet",
     )
     assert r(True, True, None, True)[0] == "waiting_guided"
+    # narrowed to GUIDED now that PX4 has its own personality
+    assert r(True, True, "OFFBOARD", True)[0] == "waiting_guided"
+    for mode in ("RTL", "LAND", "SMART_RTL"):
+        state, why = r(True, True, mode, True)
+        assert state == "failsafe" and mode in why
+
+
+def test_px4_readiness_wants_armed_offboard_and_stops_on_return_or_land() -> None:
+    r = PX4().readiness
+    assert r(True, True, "OFFBOARD", True) == ("idle", None)
+    assert r(True, True, "GUIDED", True)[0] == "waiting_guided"
+    assert r(True, True, "AUTO.LOITER", True) == (
+        "waiting_guided",
+        "vehicle in mode AUTO.LOITER, targets are sent only in OFFBOARD",
+    )
+    assert r(True, False, "OFFBOARD", True)[0] == "waiting_guided"
+    for mode in ("AUTO.RTL", "AUTO.LAND", "AUTO.PRECLAND", "TERMINATION"):
+        state, why = r(True, True, mode, True)
+        assert state == "failsafe" and mode in why and "OFFBOARD" in why
+    px4 = PX4()
+    assert px4.streams_before_offboard and px4.stream_rate_hz > 2.0  # PX4 needs > 2 Hz
+    assert px4.mode_number("offboard") == 6 << 16
+    assert px4.mode_number("AUTO.LOITER") == 4 << 16 | 3 << 24
+    assert px4.mode_name(157, 6 << 16) == "OFFBOARD"
+    assert px4.mode_name(157, 4 << 16 | 5 << 24) == "AUTO.RTL"
+    with pytest.raises(ValueError, match="unknown px4 mode 'GUIDED'"):
+        px4.mode_number("GUIDED")
 
 
 def test_altitude_rule_configured_or_the_altitude_when_ready() -> None:
@@ -90,11 +133,19 @@ def test_pre_offboard_hook_holds_the_position_at_the_hold_altitude() -> None:
 def test_cli_autopilot_choice() -> None:
     base = ["--uav", "3", "--mavlink", "tcp:127.0.0.1:1", "--run", "r", "--zenoh-connect", "x"]
     cfg = config_from_args(build_parser().parse_args(base))
-    assert isinstance(cfg.autopilot, ArduPilot)
+    assert cfg.autopilot is None  # auto: from the vehicle's heartbeat
+    assert cfg.stream_rate_hz is None and cfg.min_altitude_m == 2.0
     cfg = config_from_args(build_parser().parse_args([*base, "--autopilot", "ardupilot"]))
-    assert cfg.autopilot.name == "ardupilot"
+    assert isinstance(cfg.autopilot, ArduPilot) and cfg.autopilot.name == "ardupilot"
+    cfg = config_from_args(build_parser().parse_args([*base, "--autopilot", "px4"]))
+    assert isinstance(cfg.autopilot, PX4)
+    cfg = config_from_args(build_parser().parse_args([*base, "--autopilot", "auto"]))
+    assert cfg.autopilot is None
     with pytest.raises(SystemExit):
         build_parser().parse_args([*base, "--autopilot", "nope"])
+    bad = build_parser().parse_args([*base, "--altitude-m", "1.5"])
+    with pytest.raises(ValueError, match="below min_altitude_m"):
+        config_from_args(bad)
 
 
 # ---- simulator side ----------------------------------------------------------------------------
@@ -139,6 +190,12 @@ def test_arducopter_rules() -> None:
     assert p.mode_of_command((1.0, 4.0, 0, 0, 0, 0, 0)) == 4
     assert p.mode_of_command((0.0, 4.0, 0, 0, 0, 0, 0)) is None
     assert p.takeoff_altitude_m((0, 0, 0, 0, 0, 0, 12.0), 584.0) == 12.0
+    assert p.mode_params("loiter") == (5, None)
+    assert (p.offboard_mode, p.hold_mode, p.rtl_mode, p.land_mode) == (
+        "GUIDED", "LOITER", "RTL", "LAND",
+    )  # fmt: skip
+    assert p.set_mode_ack_command == mav.MSG_ID_SET_MODE
+    assert p.landed_state(False, 4) == 1 and p.landed_state(True, 4) == 2
 
 
 def test_arducopter_streams_and_groups() -> None:
@@ -175,3 +232,69 @@ def test_arducopter_preparation_is_guided_arm_takeoff() -> None:
         ("arm", (), {"timeout_s": 3.0}),
         ("takeoff", (12.0,), {"timeout_s": 3.0}),
     ]
+
+
+# ---- PX4 on the simulator side -----------------------------------------------------------------
+
+
+def test_px4_custom_modes_pack_main_and_sub_mode() -> None:
+    assert PX4_MODES["OFFBOARD"] == px4_custom_mode(6) == 0x00060000
+    assert PX4_MODES["POSCTL"] == 0x00030000
+    for sub, name in ((2, "TAKEOFF"), (3, "LOITER"), (4, "MISSION"), (5, "RTL"), (6, "LAND")):
+        assert PX4_MODES[f"AUTO.{name}"] == 4 << 16 | sub << 24
+    assert decode_mode_name(12, 157, PX4_MODES["AUTO.TAKEOFF"]) == "AUTO.TAKEOFF"
+    assert decode_mode_name(12, 157, 4 << 16 | 77 << 24) == "AUTO.77"
+    assert decode_mode_name(12, 157, 42 << 16) == f"PX4_{42 << 16}"
+
+
+def test_px4_heartbeat_and_acks() -> None:
+    p = PX4Vehicle()
+    assert (p.mav_type, p.mav_autopilot) == (2, 12)
+    assert p.mode_name(p.initial_custom_mode) == "AUTO.LOITER"
+    assert p.base_mode(PX4_MODES["OFFBOARD"], armed=True) == 157  # 128 | 29
+    assert p.base_mode(PX4_MODES["AUTO.LOITER"], armed=False) == 29
+    assert p.base_mode(PX4_MODES["POSCTL"], armed=False) == 89
+    assert p.base_mode(PX4_MODES["MANUAL"], armed=True) == 209
+    for name, number in PX4_MODES.items():
+        assert decode_mode_name(12, p.base_mode(number, True), number) == name
+    tr, ok = mav.MAV_RESULT_TEMPORARILY_REJECTED, mav.MAV_RESULT_ACCEPTED
+    assert p.check_mode(PX4_MODES["POSCTL"]) == ok
+    assert p.check_mode(PX4_MODES["AUTO.READY"]) == tr  # "Unsupported auto mode"
+    assert p.check_mode(42 << 16) == tr
+    assert p.check_disarm(airborne=True, force=False) == tr
+    assert p.check_disarm(airborne=True, force=True) == ok
+    kw = {"altitude_m": 10.0, "max_altitude_m": 100.0}
+    assert p.check_takeoff(armed=False, custom_mode=PX4_MODES["AUTO.LOITER"], **kw) == tr
+    assert p.check_takeoff(armed=True, custom_mode=PX4_MODES["AUTO.LOITER"], **kw) == ok
+    assert p.set_mode_ack_command == mav.MAV_CMD_DO_SET_MODE  # SET_MODE becomes DO_SET_MODE
+    assert p.data_stream_groups == {}  # REQUEST_DATA_STREAM is ignored
+
+
+def test_px4_command_parameters() -> None:
+    p = PX4Vehicle()
+    custom = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    assert p.mode_of_command((custom, 6, 0, 0, 0, 0, 0)) == PX4_MODES["OFFBOARD"]
+    assert p.mode_of_command((custom, 6, 3, 0, 0, 0, 0)) == PX4_MODES["OFFBOARD"]  # sub ignored
+    assert p.mode_of_command((custom, 4, 5, 0, 0, 0, 0)) == PX4_MODES["AUTO.RTL"]
+    assert p.mode_of_command((custom, 4, 0, 0, 0, 0, 0)) == PX4_MODES["AUTO.MISSION"]
+    assert p.mode_of_command((64 | 8, 0, 0, 0, 0, 0, 0)) == PX4_MODES["POSCTL"]  # base mode only
+    assert p.mode_of_command((4, 0, 0, 0, 0, 0, 0)) == PX4_MODES["AUTO.MISSION"]
+    assert p.mode_of_command((0, 0, 0, 0, 0, 0, 0)) is None
+    # NAV_TAKEOFF param7 is AMSL on PX4; NaN: MIS_TAKEOFF_ALT (2.5 m)
+    assert p.takeoff_altitude_m((0, 0, 0, 0, 0, 0, 594.0), 584.0) == 10.0
+    assert p.takeoff_altitude_m((0, 0, 0, 0, 0, 0, math.nan), 584.0) == 2.5
+    assert p.mode_params("offboard") == (6, None)
+    assert p.mode_params("AUTO.LOITER") == (4, 3)
+    with pytest.raises(ValueError, match="unknown PX4 mode 'GUIDED'"):
+        p.mode_params("GUIDED")
+    assert p.landed_state(True, PX4_MODES["AUTO.TAKEOFF"]) == 3
+    assert p.landed_state(True, PX4_MODES["AUTO.LAND"]) == 4
+    assert p.landed_state(True, PX4_MODES["OFFBOARD"]) == 2
+    assert p.landed_state(False, PX4_MODES["OFFBOARD"]) == 1
+
+
+def test_px4_preparation_is_arm_takeoff_hover_offboard() -> None:
+    steps = PX4Vehicle().prepare_steps(10.0, 3.0)
+    assert [s.what for s in steps] == [
+        "arm", "takeoff", "hover", "OFFBOARD (after the companion's setpoints)",
+    ]  # fmt: skip
