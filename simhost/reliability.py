@@ -44,6 +44,7 @@ __all__ = [
     "CaseRun",
     "actions_per_round",
     "aggregate",
+    "autopilot_cases",
     "companion_events",
     "crashes",
     "evaluate",
@@ -125,9 +126,42 @@ def quick_cases(seed: int = 3) -> list[Case]:
     ]
 
 
+def autopilot_cases(seed: int = 3) -> list[Case]:
+    """The flight-controller faults on both autopilot personalities: six short missions (boot
+    order on both dynamics, a ground station's stream requests, a pilot's LOITER and back, a
+    setpoint stream cut, RTL). ``tests/simulation/test_autopilot_missions.py`` runs them."""
+    base = f"--seed {seed} --rounds"
+    boot = "--boot-order companions-first"
+    fc_ardupilot = (
+        f"{base} 8 {boot} --gcs-streams 3@2:stop --gcs-streams 5@3:slow --mode-change 4@4 "
+        "--setpoint-loss 6@5"
+    )
+    fc_px4 = (
+        f"{base} 8 --autopilot px4 {boot} --setpoint-loss 3@2 --mode-change 4@4 "
+        "--gcs-streams 5@5:interval --gcs-streams 6@6"
+    )
+    rows = ("boot_order", "gcs_streams", "mode_change", "setpoint_loss")
+    return [
+        Case(f"fc-ardupilot-s{seed}", tuple(fc_ardupilot.split()), rows),
+        Case(f"fc-px4-s{seed}", tuple(fc_px4.split()), rows),
+        Case(
+            f"boot-kinematic-ardupilot-s{seed}",
+            tuple(f"{base} 5 --dynamics kinematic {boot}".split()),
+            ("boot_order",),
+        ),
+        Case(
+            f"boot-kinematic-px4-s{seed}",
+            tuple(f"{base} 5 --dynamics kinematic --autopilot px4 {boot}".split()),
+            ("boot_order",),
+        ),
+        Case(f"rtl-ardupilot-s{seed}", tuple(f"{base} 8 --rtl 6@4".split()), ("rtl",)),
+        Case(f"rtl-px4-s{seed}", tuple(f"{base} 8 --autopilot px4 --rtl 6@4".split()), ("rtl",)),
+    ]
+
+
 def full_cases(seeds: tuple[int, ...] = (3, 1, 6)) -> list[Case]:
     """The whole campaign: the quick cases on several seeds, with 30-round missions and more
-    fuzzing, plus observation faults at higher rates."""
+    fuzzing, plus observation faults at higher rates, plus the flight-controller faults."""
     out: list[Case] = []
     for s in seeds:
         for c in quick_cases(s):
@@ -150,6 +184,7 @@ def full_cases(seeds: tuple[int, ...] = (3, 1, 6)) -> list[Case]:
                 ("observations",),
             )
         )
+        out.extend(autopilot_cases(s))
     return out
 
 
@@ -195,6 +230,11 @@ _TABLE_ORDER = (
     "kill_restart",
     "kill_never_back",
     "router_restart",
+    "boot_order",
+    "gcs_streams",
+    "mode_change",
+    "setpoint_loss",
+    "rtl",
 )
 _ROWS = row_kinds()
 ROW_TITLES: dict[str, str] = {
@@ -234,6 +274,9 @@ def evaluate(kind: str, run: CaseRun) -> dict[str, Any]:
     checks["no crash"] = row["crashes"] == 0
     checks["no lost round report"] = row["lost_reports"] == 0
     checks["all rounds run"] = rep.get("complete") is True
+    checks["every vehicle at the mission altitude"] = (
+        rep.get("summary", {}).get("altitude_ok") is not False
+    )
     final, undisturbed = row["final_error_m"], row["undisturbed_error_m"]
     fault, row_kind = _ROWS[kind]
     happened, times, bad_moves = fault.evaluate(kind, run, checks)

@@ -14,7 +14,8 @@ from simhost.mission import MissionConfig, NetworkConfig, PlanConfig, SensorConf
 
 pytestmark = pytest.mark.unit
 
-# The keys (in order) of report.json's config / the mission_start event before the redesign.
+# The keys (in order) of report.json's config / the mission_start event before the redesign,
+# then those added since.
 FLAT_KEYS = [
     "start",
     "explore",
@@ -51,6 +52,13 @@ FLAT_KEYS = [
     "restart_router",
     "fault_observations",
     "fuzz_zenoh",
+    # added with the autopilot personalities and the flight-controller faults
+    "boot_order",
+    "gcs_streams",
+    "mode_change",
+    "rtl",
+    "setpoint_loss",
+    "autopilot",
 ]
 
 
@@ -74,6 +82,11 @@ def test_cli_config_flattens_to_the_known_keys() -> None:
     assert cfg.sensor.seed == cfg.plan.seed == cfg.faults.seed == 3
     assert [type(f) for f in cfg.faults.faults] == [faults.CutMavlink, faults.ZenohFuzz]
     assert list(MissionConfig().to_dict()) == FLAT_KEYS  # the defaults too
+    assert d["autopilot"] == "ardupilot" and d["boot_order"] is None and d["rtl"] == []
+    px4 = _cfg("--autopilot", "px4", "--rtl", "6@4", "--setpoint-loss", "3@2:0.8")
+    assert px4.fleet.autopilot == "px4" and px4.fleet.personality().name == "px4"
+    loss = next(f for f in px4.faults.faults if isinstance(f, faults.SetpointLoss))
+    assert (loss.uav, loss.round, loss.seconds) == (3, 2, 0.8)
 
 
 def test_parts_are_frozen_and_differing_seeds_are_shown() -> None:
@@ -86,6 +99,12 @@ def test_parts_are_frozen_and_differing_seeds_are_shown() -> None:
 
 
 def test_bad_fault_options_name_the_option() -> None:
+    with pytest.raises(faults.FaultSpecError, match="--gcs-streams"):
+        _cfg("--gcs-streams", "3@2:loud")
+    with pytest.raises(faults.FaultSpecError, match="--boot-order"):
+        _cfg("--boot-order", "vehicles-first")
+    with pytest.raises(faults.FaultSpecError, match="--setpoint-loss"):
+        _cfg("--setpoint-loss", "3@2:forever")
     with pytest.raises(faults.FaultSpecError, match="--cut-mavlink"):
         _cfg("--cut-mavlink", "3@2:later")
     with pytest.raises(faults.FaultSpecError, match="--restart-router"):

@@ -83,3 +83,35 @@ def test_identification_scored_against_track_truth() -> None:
     swapped[t4], swapped[t6] = 6, 4
     assert score_identification({"labels": swapped}, tracks, hidden=(4, 6)) == (2, 0)
     assert score_identification({"ambiguous": True}, tracks, hidden=(4, 6)) == (0, 0)
+
+
+def test_altitude_check_fails_a_mission_off_its_altitude() -> None:
+    live = PAPER_FORMATION.all_desired_xy()
+    rep = _report(live)
+    assert rep["summary"]["altitude_ok"] is None  # no altitudes: nothing checked
+    assert report.report_passed({**rep, "complete": True})
+    rep["mission_altitude_m"] = 10.0
+    alts = [10.0] * 10
+    rep["rounds"][0]["live_alt_m"] = alts
+    rep["rounds"].append(
+        {**rep["rounds"][0], "round": 1, "live_alt_m": [*alts[:4], 9.95, *alts[5:]]}
+    )
+    s = report.summarise(rep)
+    assert s["altitude_ok"] is True and s["max_altitude_error_m"] == pytest.approx(0.05)
+    rep["rounds"].append(
+        {**rep["rounds"][0], "round": 2, "live_alt_m": [*alts[:6], 4.2, *alts[7:]]}
+    )
+    s = report.summarise(rep)
+    assert s["altitude_ok"] is False and s["max_altitude_error_m"] == pytest.approx(5.8)
+    assert s["altitude_problem"] == (
+        "wrong altitude: FY06 at 4.200 m after round 2, the mission altitude is 10 m "
+        "(tolerance 0.1 m)"
+    )
+    rep["summary"] = s
+    assert not report.report_passed({**rep, "complete": True})
+    assert "altitude: FAILED" in report.render_markdown(rep)
+    rep["altitude_exempt"] = {"6": 2}  # sent home by a fault from round 2 on
+    s = report.summarise(rep)
+    assert s["altitude_ok"] is True and s["max_altitude_error_m"] == pytest.approx(0.05)
+    rep["altitude_exempt"] = {"6": 3}  # not yet in round 2
+    assert report.summarise(rep)["altitude_ok"] is False
