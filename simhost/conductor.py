@@ -1,14 +1,16 @@
 """The mission conductor: the ground station and the round clock of a live mission.
 
 * As ground station (MAVLink GCS 255/190, one :class:`protocol.mavlink.MavlinkLink` per vehicle
-  TCP port) it sets GUIDED, arms and takes every vehicle off to a common altitude.
+  TCP port) it runs the vehicles' personality's preparation (ArduCopter: GUIDED, arm, take off;
+  PX4: arm, take off, hover, OFFBOARD once the companion streams) to a common altitude, which
+  every round announcement then carries (``altitude_m``).
 * It waits until every companion's liveliness token is up.
 * Per round of the schedule it publishes the :class:`~protocol.messages.RoundAnnouncement`, has
   the sensor publish every receiver's observation, and waits for each receiver's round report
   (``done``, ``held_*`` ...) until ``round_timeout_s``: a late or missing companion is recorded in
   the round's ``late`` list and logged, never waited for forever.
-* After each round it reads the true positions and compares them with the planner's predicted
-  ones (the float32-transport simulation of the same schedule).
+* After each round it reads the true positions and altitudes and compares them with the
+  planner's predicted ones (the float32-transport simulation of the same schedule).
 
 Hook points (fault injection, later extensions): :meth:`Conductor.add_announce_filter` puts an
 :data:`AnnounceFilter` between every round announcement and the round publisher;

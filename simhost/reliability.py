@@ -184,7 +184,12 @@ def full_cases(seeds: tuple[int, ...] = (3, 1, 6)) -> list[Case]:
                 ("observations",),
             )
         )
-        out.extend(autopilot_cases(s))
+        for c in autopilot_cases(s):
+            args = list(c.args)
+            if c.name.startswith(("fc-", "rtl-")):  # full-length missions (not kinematic)
+                i = args.index("--rounds")
+                del args[i : i + 2]
+            out.append(Case(c.name, tuple(args), c.rows, n_drones=c.n_drones))
     return out
 
 

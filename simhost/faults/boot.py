@@ -66,7 +66,8 @@ class BootOrder(Fault):
                 and companion_state(ctx, k)[0] == "waiting_guided"
             )
 
-        up = ctx.wait(lambda: all(connected(k) for k in ids), ctx.ready_timeout_s)
+        # starting ten Python processes on a loaded 2-core host has taken over 30 s
+        up = ctx.wait(lambda: all(connected(k) for k in ids), 2 * ctx.ready_timeout_s)
         vehicles = [ctx.fleet.vehicles[k] for k in ids]
         ctx.record(
             "boot_order",

@@ -7,7 +7,7 @@ what halted a companion's position for 5 s), ``slow`` REQUEST_DATA_STREAM for al
 REQUEST_DATA_STREAM; this one works on both). For 2 s the fault then times every
 LOCAL_POSITION_NED of vehicle K on the ground-station link (the simulated vehicles stream at one
 rate to all their clients, so that is what the companion gets): the longest gap, when the
-stream was back at the companion's 10 Hz for good, and the rate in the second second.
+stream came back after it (0: no gap over 0.2 s), and the rate in the second second.
 """
 
 from __future__ import annotations
@@ -35,16 +35,16 @@ RESTORED_GAP_S = 0.2  # at 10 Hz a gap this long means the stream is not back ye
 
 
 def restored_after_s(times: list[float], t0: float, t_end: float) -> float | None:
-    """Seconds from ``t0`` until the stream ran with no gap over :data:`RESTORED_GAP_S` to
-    ``t_end`` (None: it never did)."""
+    """Seconds from ``t0`` until the stream came back after the first gap over
+    :data:`RESTORED_GAP_S` (the outage the request caused; 0.0 when there was none: the stream
+    was kept; None when it never came back before ``t_end``). A later scheduling hiccup on a
+    busy host does not count as the outage."""
     if not times or t_end - times[-1] > RESTORED_GAP_S:
         return None
-    start = times[-1]
-    for a, b in zip(reversed(times[:-1]), reversed(times[1:]), strict=True):
+    for a, b in itertools.pairwise([t0, *times]):
         if b - a > RESTORED_GAP_S:
-            break
-        start = a
-    return round(max(0.0, start - t0), 3)
+            return round(b - t0, 3)
+    return 0.0
 
 
 @dataclass
@@ -154,7 +154,7 @@ class GcsStreams(Fault):
         checks["10 Hz in the second second"] = all(e["rate_after_hz"] >= 8.0 for e in evs)
         checks["live = plan every round"] = live_equals_plan(run.rep)
         happened = "; ".join(
-            f"FY{e['uav']:02d} {e['kind']}: longest gap {e['max_gap_s']} s, back at 10 Hz after "
+            f"FY{e['uav']:02d} {e['kind']}: longest gap {e['max_gap_s']} s, stream back after "
             f"{e['restored_after_s']} s ({e['companion_rerequests']} re-requests), "
             f"{e['rate_after_hz']} Hz after"
             for e in evs
