@@ -245,7 +245,7 @@ class PX4(Personality):
         return [
             PrepareStep("arm", lambda link: link.arm(timeout_s=timeout_s)),
             PrepareStep("takeoff", lambda link: self._takeoff(link, altitude_m, timeout_s)),
-            PrepareStep("hover", lambda link: self._hover(link, timeout_s)),
+            PrepareStep("hover", lambda link: self._hover(link, altitude_m, timeout_s)),
             PrepareStep(
                 "OFFBOARD (after the companion's setpoints)",
                 lambda link: self._offboard(link, timeout_s),
@@ -278,8 +278,19 @@ class PX4(Personality):
         )
 
     @staticmethod
-    def _hover(link: MavlinkLink, timeout_s: float) -> int:
-        link.wait_state(lambda s: s.mode == "AUTO.LOITER", timeout_s)
+    def _hover(link: MavlinkLink, altitude_m: float, timeout_s: float) -> int:
+        """Wait for a heartbeat newer than the takeoff saying AUTO.LOITER, at the altitude (the
+        vehicle boots in AUTO.LOITER: an older heartbeat says nothing about the takeoff)."""
+        t0 = time.monotonic()
+        link.wait_state(
+            lambda s: (
+                s.mode == "AUTO.LOITER"
+                and s.last_heartbeat_monotonic_s > t0
+                and s.position_ned is not None
+                and abs(-s.position_ned[2] - altitude_m) < 0.1
+            ),
+            timeout_s,
+        )
         return mav.MAV_RESULT_ACCEPTED
 
     def _offboard(self, link: MavlinkLink, timeout_s: float) -> int:

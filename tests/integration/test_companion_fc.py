@@ -77,10 +77,13 @@ def test_started_before_takeoff_holds_the_settled_altitude(
     assert climbing and not any(ready for _, ready, _ in climbing)  # never ready mid-climb
     assert any("settle" in (why or "") for _, _, why in climbing)
     assert fc.hold_altitude_m() == 10.0 and fc.altitude.source == "settled"
+    assert v.counters["setpoints_received"] == 0  # nothing on the ground or in the climb
     assert fc.send_target((2.0, 1.0), -10.0) == (1.0, 2.0, -10.0)
     with pytest.raises(RefusedTarget, match="below the floor"):
         fc.send_target((2.0, 1.0), -1.5)
-    assert v.counters["setpoints_received"] == 1  # only the one allowed target reached it
+    assert v.wait_for_target((1.0, 2.0, -10.0), 5.0)
+    time.sleep(0.3)  # the streamed re-sends are of the allowed target only
+    assert fc.current_target == (1.0, 2.0, -10.0) and v.target_ned == (1.0, 2.0, -10.0)
 
 
 def test_a_ground_stations_stream_request_is_undone_within_a_second(

@@ -103,6 +103,11 @@ def test_the_mission_cli_builds_fault_options_from_the_registry() -> None:
         "router_restart": {"round": 2, "down_s": 0.5},
         "observations": faults.ObservationFaults().report(),
         "fuzz_zenoh": 4,
+        "boot_order": None,
+        "gcs_streams": [],
+        "mode_changes": [],
+        "rtl": [],
+        "setpoint_losses": [],
     }
     for fault in faults.FAULTS:  # every option is on the command line, in its group
         assert any(fault.option in a.option_strings for a in parser._actions), fault.option

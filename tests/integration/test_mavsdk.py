@@ -135,7 +135,12 @@ async def _px4_offboard(fleet: Fleet) -> dict[str, object]:
         system = await sdk.first_autopilot(timeout_s=10.0)
         assert system is not None, "MAVSDK did not discover the vehicle"
         telemetry = TelemetryAsync(system)
-        out["mode_before"] = await telemetry.flight_mode()
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 5.0:  # the first value may predate the hover
+            out["mode_before"] = await telemetry.flight_mode()
+            if out["mode_before"] == FlightMode.HOLD:
+                break
+            await asyncio.sleep(0.05)
         offboard = OffboardAsync(system)
         # set_position_ned starts MAVSDK's 20 Hz setpoint stream; start() at once is refused
         await offboard.set_position_ned(PositionNedYaw(0.0, 0.0, -10.0, 0.0))
