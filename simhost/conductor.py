@@ -1,14 +1,16 @@
 """The mission conductor: the ground station and the round clock of a live mission.
 
 * As ground station (MAVLink GCS 255/190, one :class:`protocol.mavlink.MavlinkLink` per vehicle
-  TCP port) it sets GUIDED, arms and takes every vehicle off to a common altitude.
+  TCP port) it runs the vehicles' personality's preparation (ArduCopter: GUIDED, arm, take off;
+  PX4: arm, take off, hover, OFFBOARD once the companion streams) to a common altitude, which
+  every round announcement then carries (``altitude_m``).
 * It waits until every companion's liveliness token is up.
 * Per round of the schedule it publishes the :class:`~protocol.messages.RoundAnnouncement`, has
   the sensor publish every receiver's observation, and waits for each receiver's round report
   (``done``, ``held_*`` ...) until ``round_timeout_s``: a late or missing companion is recorded in
   the round's ``late`` list and logged, never waited for forever.
-* After each round it reads the true positions and compares them with the planner's predicted
-  ones (the float32-transport simulation of the same schedule).
+* After each round it reads the true positions and altitudes and compares them with the
+  planner's predicted ones (the float32-transport simulation of the same schedule).
 
 In a silent mission (``timing="slotted"``) the conductor announces nothing and waits for no one:
 it prepares the vehicles, taps every companion's onboard status
@@ -51,12 +53,14 @@ from simhost.sensor import RoundTracks
 from simhost.sensor_service import PutFn, SensorService
 
 if TYPE_CHECKING:
-    from simhost.vehicle.personality import Personality
+    from simhost.vehicle.personality import Personality, PrepareStep
 
 #: Vehicles prepared at once by :meth:`Conductor.prepare_vehicles` (threads waiting for acks).
 PREPARE_WORKERS = 32
 
-NOT_READY_STATES = frozenset({"starting", "waiting_vehicle", "waiting_guided", "stopped"})
+NOT_READY_STATES = frozenset(
+    {"starting", "waiting_vehicle", "waiting_guided", "failsafe", "stopped"}
+)
 
 AnnounceFilter = Callable[[bytes, PutFn], None]
 """``filter(payload, put)`` replaces one announcement put (it may hold it back, drop it, ...)."""
@@ -218,6 +222,7 @@ class RoundResult:
     half_moved: list[int] = field(default_factory=list)
     start_xy: np.ndarray | None = None
     held: list[int] = field(default_factory=list)  # idle: the emitter set cannot fix them
+    live_alt_m: np.ndarray | None = None  # every vehicle's altitude above its start at the end
 
 
 RoundStartHook = Callable[[RoundPlan], None]
@@ -245,6 +250,7 @@ class Conductor:
         events: EventLog | None = None,
         clock: Callable[[], float] = time.monotonic,
         timing: str = "announced",
+        altitude_m: float | None = None,
     ) -> None:
         if timing not in ("announced", "slotted"):
             raise ValueError(f"timing must be announced or slotted, got {timing!r}")
@@ -261,6 +267,8 @@ class Conductor:
         self.resend_after_s = resend_after_s
         self.events = events or EventLog()
         self._clock = clock
+        # the mission altitude, announced with every round (set by prepare_vehicles too)
+        self.altitude_m = altitude_m
         self._cond = threading.Condition()
         self._reports: dict[tuple[int, int], CompanionStatus] = {}
         self.report_rx_s: dict[tuple[int, int], float] = {}  # unix time each report came in
@@ -425,10 +433,14 @@ class Conductor:
         personality: Personality | None = None,
     ) -> None:
         """Connect as GCS to each vehicle and run its autopilot's preparation steps (ArduCopter,
-        the default: set GUIDED, arm, take off to ``altitude_m``), then wait for the altitude."""
+        the default: set GUIDED, arm, take off to ``altitude_m``; PX4: arm, take off, hover,
+        OFFBOARD once the companion streams), then wait for the altitude. Each step runs on
+        every vehicle before the next step starts, so steps that wait (PX4's OFFBOARD waits for
+        the companion's setpoints) wait for all vehicles at once."""
         from protocol.mavlink import MavlinkLink
         from simhost.vehicle.ardupilot import ArduCopter
 
+        self.altitude_m = altitude_m
         steps = (personality or ArduCopter()).prepare_steps(altitude_m, timeout_s)
         for k, url in sorted(urls.items()):
             link = MavlinkLink(
@@ -441,20 +453,23 @@ class Conductor:
             )
             link.start()
             self._links[k] = link
-
-        def prepare(k: int, link: MavlinkLink) -> None:
-            link.wait_vehicle(timeout_s)
-            for step in steps:
+        links = sorted(self._links.items())
+        run_parallel(lambda _k, link: link.wait_vehicle(timeout_s), links, PREPARE_WORKERS)
+        for step in steps:
+            # Each step on every vehicle at once (each waits for its COMMAND_ACK: one at a time
+            # took 0.3 s per vehicle, 15 s for 50), and every vehicle done before the next step
+            # (PX4's OFFBOARD step waits for the companions' setpoints, all at once). The first
+            # failure in drone order is raised.
+            def run(k: int, link: MavlinkLink, step: PrepareStep = step) -> None:
                 result = step.run(link)
                 if result != 0:
                     raise ConductorError(
                         f"vehicle FY{k:02d} refused {step.what}: COMMAND_ACK {result}"
                     )
-            self.events.log("vehicle_ready", uav=k, altitude_m=altitude_m)
 
-        # Every vehicle at once: each step waits for its COMMAND_ACK, so one at a time took
-        # 0.3 s per vehicle (15 s for 50); the first failure (in drone order) is raised.
-        run_parallel(prepare, sorted(self._links.items()), PREPARE_WORKERS)
+            run_parallel(run, links, PREPARE_WORKERS)
+        for k, _ in links:
+            self.events.log("vehicle_ready", uav=k, altitude_m=altitude_m)
         deadline = self._clock() + timeout_s
         for k, v in sorted(self.vehicles.items()):
             while abs(v.altitude_m - altitude_m) > 0.05:
@@ -468,10 +483,21 @@ class Conductor:
     def link_counters(self) -> dict[int, dict[str, int]]:
         return {k: dict(link.counters) for k, link in self._links.items()}
 
+    def gcs_link(self, k: int) -> Any:
+        """The ground-station :class:`~protocol.mavlink.MavlinkLink` to vehicle ``k`` (opened by
+        :meth:`prepare_vehicles`; faults use it to change modes and stream rates)."""
+        try:
+            return self._links[k]
+        except KeyError:
+            raise ConductorError(f"no ground-station link to FY{k:02d} (not prepared)") from None
+
     # ---- rounds ----------------------------------------------------------------------------
 
     def live_xy(self) -> np.ndarray:
         return np.stack([self.vehicles[k].position_xy for k in sorted(self.vehicles)])
+
+    def live_alt_m(self) -> np.ndarray:
+        return np.array([self.vehicles[k].altitude_m for k in sorted(self.vehicles)])
 
     def run_round(self, plan: RoundPlan) -> RoundResult:
         if self.timing != "announced":
@@ -491,6 +517,7 @@ class Conductor:
             k_outer=plan.k_outer,
             deadline_s=self.round_timeout_s,
             hidden_emitters=len(plan.emitters) - len(named),
+            altitude_m=self.altitude_m,
         )
         self.sensor.begin_round(ann, plan.emitters)
         self._announce(encode(ann))
@@ -547,6 +574,7 @@ class Conductor:
                     self.events.log("target_not_reached", round=plan.round, uav=k)
         self.sensor.end_round()
         live = self.live_xy()
+        live_alt = self.live_alt_m()
         desired = self.formation.all_desired_xy()
         lvp = None if plan.predicted_xy is None else max_distance_m(live, plan.predicted_xy)
         result = RoundResult(
@@ -563,6 +591,7 @@ class Conductor:
             max_live_vs_planned_m=lvp,
             max_error_m=max_distance_m(live, desired),
             published=published,
+            live_alt_m=live_alt,
         )
         self.events.log(
             "round_end",

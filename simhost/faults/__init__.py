@@ -13,6 +13,16 @@ reliability checks), seeded and scheduled by round so a run can be repeated exac
 * ``--fault-observations loss=P,dup=P,delay=P,stale=P,reorder=P[,delay_max_s=S]``
   (:mod:`.observations`): lose, duplicate, delay, replay observations; reorder announcements.
 * ``--fuzz-zenoh N`` (:mod:`.fuzz`): N malformed payloads per key before every round.
+* ``--boot-order companions-first`` (:mod:`.boot`): companions up and connected before takeoff.
+* ``--gcs-streams K@R[:stop|slow|interval]`` (:mod:`.streams`): a ground station changes vehicle
+  K's stream rates.
+* ``--mode-change K@R[:MODE]`` (:mod:`.modes`): LOITER (or MODE) for 1 s, then back.
+* ``--rtl K@R`` (:mod:`.rtl`): vehicle K sent home; its companion must stop and say so.
+* ``--setpoint-loss K@R[:SECONDS]`` (:mod:`.setpoints`): vehicle K gets no setpoint for a while.
+
+Flight-controller faults act through the conductor's ground-station links
+(:meth:`simhost.conductor.Conductor.gcs_link`) with the vehicles' personality's mode numbers
+(:mod:`.vehicle_ops`).
 
 Timing faults of silent missions (``--timing slotted``):
 
@@ -44,15 +54,20 @@ from simhost.faults.base import (
     FaultSpecError,
     RowKind,
 )
+from simhost.faults.boot import BootOrder
 from simhost.faults.clock_offset import ClockOffset
 from simhost.faults.cut import CutMavlink
 from simhost.faults.fuzz import ZenohFuzz
 from simhost.faults.kill import KillCompanion
 from simhost.faults.late_start import LateStart
 from simhost.faults.missed_slot import MissedSlot
+from simhost.faults.modes import ModeChange
 from simhost.faults.observations import ObservationFaults
 from simhost.faults.router import RestartRouter
+from simhost.faults.rtl import RtlMidMission
+from simhost.faults.setpoints import SetpointLoss
 from simhost.faults.short_slot import ShortSlot
+from simhost.faults.streams import GcsStreams
 
 #: Every fault kind, in the order of their options and of their actions within a round.
 FAULTS: tuple[type[Fault], ...] = (
@@ -66,11 +81,17 @@ FAULTS: tuple[type[Fault], ...] = (
     ShortSlot,
     LateStart,
     MissedSlot,
+    BootOrder,
+    GcsStreams,
+    ModeChange,
+    RtlMidMission,
+    SetpointLoss,
 )
 
 __all__ = [
     "FAULTS",
     "AttackMavlink",
+    "BootOrder",
     "ClockOffset",
     "CompanionControl",
     "CutMavlink",
@@ -79,12 +100,16 @@ __all__ = [
     "FaultContext",
     "FaultSet",
     "FaultSpecError",
+    "GcsStreams",
     "KillCompanion",
     "LateStart",
     "MissedSlot",
+    "ModeChange",
     "ObservationFaults",
     "RestartRouter",
     "RowKind",
+    "RtlMidMission",
+    "SetpointLoss",
     "ShortSlot",
     "ZenohFuzz",
     "add_arguments",
