@@ -31,7 +31,12 @@ from protocol.geometry import Formation, InvalidDroneId
 FloatArray = NDArray[np.float64]
 
 GN_ITERATIONS = 8
-_DAMPING = 1e-12  # relative Levenberg damping: makes the one-angle case (n = 0) a min-norm step
+_DAMPING = 1e-12  # relative Levenberg damping of the full-rank normal equations
+# Normal equations whose determinant is below this fraction of trace^2 have rank 1 (one angle,
+# n = 0, or gradients parallel to rounding): they take the exact min-norm step b / trace. The
+# damped solve of a rank-1 system divides rounding noise by a determinant of ~1e-12 trace^2: an
+# angle 1e-16 rad off moved the step by 2e-4 of its length (live vs plan 4.6e-4 m, seed 1).
+_RANK1_RATIO = 1e-10
 _TWO_PI = 2 * np.pi
 _INV_TWO_PI = 1.0 / (2.0 * math.pi)
 
@@ -83,13 +88,15 @@ def gauss_newton_fix(
             a22 = a22 + t[2]
             b1 = b1 + t[3]
             b2 = b2 + t[4]
-        lam = _DAMPING * (a11 + a22)
+        tr = a11 + a22
+        rank1 = a11 * a22 - a12 * a12 <= _RANK1_RATIO * (tr * tr)
+        lam = _DAMPING * tr
         a11 = a11 + lam
         a22 = a22 + lam
         det = a11 * a22 - a12 * a12
         with np.errstate(divide="ignore", invalid="ignore"):
-            dx = (a22 * b1 - a12 * b2) / det
-            dy = (a11 * b2 - a12 * b1) / det
+            dx = np.where(rank1, b1 / tr, (a22 * b1 - a12 * b2) / det)
+            dy = np.where(rank1, b2 / tr, (a11 * b2 - a12 * b1) / det)
         px = px + np.where(np.isfinite(dx), dx, 0.0)
         py = py + np.where(np.isfinite(dy), dy, 0.0)
     return np.stack([px, py], axis=-1)
@@ -236,15 +243,22 @@ def _gauss_newton_fix_1(
                 a22 += wgy * gyj
                 b1 += wgx * r
                 b2 += wgy * r
-        lam = _DAMPING * (a11 + a22)
+        tr = a11 + a22
+        rank1 = a11 * a22 - a12 * a12 <= _RANK1_RATIO * (tr * tr)
+        lam = _DAMPING * tr
         a11 = a11 + lam
         a22 = a22 + lam
         det = a11 * a22 - a12 * a12
-        if det == 0.0:  # numpy: x / 0 is inf or nan, replaced by 0
+        den = tr if rank1 else det
+        if den == 0.0:  # numpy: x / 0 is inf or nan, replaced by 0
             dx = dy = 0.0
         else:
-            dx = (a22 * b1 - a12 * b2) / det
-            dy = (a11 * b2 - a12 * b1) / det
+            if rank1:
+                dx = b1 / tr
+                dy = b2 / tr
+            else:
+                dx = (a22 * b1 - a12 * b2) / det
+                dy = (a11 * b2 - a12 * b1) / det
             if not math.isfinite(dx):
                 dx = 0.0
             if not math.isfinite(dy):
