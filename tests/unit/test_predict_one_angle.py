@@ -49,8 +49,8 @@ def test_rank_one_step_is_the_min_norm_step() -> None:
     a0 = float(bearing_angle(p, fy00, fy01))
     g = np.array(
         [
-            (float(bearing_angle(p + [h, 0], fy00, fy01)) - a0) / h,
-            (float(bearing_angle(p + [0, h], fy00, fy01)) - a0) / h,
+            (float(bearing_angle(p + np.array([h, 0.0]), fy00, fy01)) - a0) / h,
+            (float(bearing_angle(p + np.array([0.0, h]), fy00, fy01)) - a0) / h,
         ]
     )
     step = got - p
