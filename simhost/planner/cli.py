@@ -15,6 +15,7 @@ from protocol.formation_spec import DEFAULT_FORMATION_SPEC, parse_formation
 from protocol.geometry import PAPER_FORMATION, Formation
 from simhost.planner.encoding import gene_table
 from simhost.planner.ga import OBJECTIVES, GAConfig
+from simhost.planner.noise_cli import add_noise_arguments, noise_from_args, noise_summary
 from simhost.planner.plan import ALGORITHMS, DEFAULT_GA_STEP_M, PlanResult, plan
 from simhost.planner.starts import InvalidStart, start_positions
 
@@ -111,6 +112,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     a("--round-robin-per-round", type=int, default=1, choices=(0, 1, 2))
     a("--json", type=Path, default=None, help="write the result here")
     add_search_arguments(parser)
+    add_noise_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -119,6 +121,7 @@ def run(args: argparse.Namespace) -> int:
         if args.start is None:
             args.start = "table9" if formation == PAPER_FORMATION else DEFAULT_RANDOM_START
         start = start_positions(args.start, formation)
+        noise = noise_from_args(args)
     except (InvalidSearchParams, InvalidStart, ValueError) as exc:
         print(f"emcon-simhost plan: {exc}", file=sys.stderr)
         return 2
@@ -147,6 +150,7 @@ def run(args: argparse.Namespace) -> int:
             ga_step_m=args.ga_step,
             round_robin_per_round=args.round_robin_per_round,
             progress=progress,
+            noise=noise,
         )
     except ValueError as exc:
         print(f"emcon-simhost plan: {exc}", file=sys.stderr)
@@ -169,6 +173,8 @@ def run(args: argparse.Namespace) -> int:
         f"max error {result.max_error_m:.3e} m, {polar}1 mm after round {within}, "
         f"{result.elapsed_s:.3f} s{held}"
     )
+    if (line := noise_summary(result)) is not None:
+        print(line)
     table = gene_table(result.formation)
     for r, e in enumerate(result.schedule):
         held = np.nonzero(table.held_rows([table.code_of(e)])[0])[0]

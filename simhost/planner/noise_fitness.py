@@ -57,15 +57,20 @@ def final_covariances(codes: IntArray, model: NetworkModel) -> FloatArray:
     return own_covariances(model, cov)
 
 
+def soft_max_error_m(own_cov: FloatArray, model: NetworkModel, p: float = SOFT_MAX_P) -> FloatArray:
+    """Soft-max (``p``-norm) over the circle drones of ``sqrt(trace P_k + 2 hover^2)`` for
+    per-drone covariances ``own_cov`` (C, N, 2, 2); (C,)."""
+    circle = list(model.circle)
+    tr = own_cov[:, circle, 0, 0] + own_cov[:, circle, 1, 1] + 2 * model.hover_std_m**2
+    rms = np.sqrt(np.maximum(tr, 0.0))
+    return np.mean(rms**p, axis=1) ** (1.0 / p)
+
+
 def expected_final_error_m(
     codes: IntArray, model: NetworkModel, p: float = SOFT_MAX_P
 ) -> FloatArray:
     """Soft-max over drones of the expected final error ``sqrt(trace P_k + 2 hover^2)``, (C,)."""
-    cov = final_covariances(codes, model)
-    circle = list(model.circle)
-    tr = cov[:, circle, 0, 0] + cov[:, circle, 1, 1] + 2 * model.hover_std_m**2
-    rms = np.sqrt(np.maximum(tr, 0.0))
-    return np.mean(rms**p, axis=1) ** (1.0 / p)
+    return soft_max_error_m(final_covariances(codes, model), model, p)
 
 
 @dataclass

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from companion.explore import DEFAULT_PLAN_EXPLORE, ExploreMode, get_explore_mode
+from companion.explore import DEFAULT_PLAN_EXPLORE, ExploreMode, PredictMode, get_explore_mode
 from companion.peje.params import SearchParams
 from protocol.formation_spec import formation_record
 from protocol.geometry import PAPER_FORMATION, Formation
@@ -24,6 +24,8 @@ from simhost.planner.metrics import (
     radial_errors_m,
 )
 from simhost.planner.mission import simulate_codes
+from simhost.planner.noise_plan import NoisePrediction, NoiseSpec, predict_noisy
+from simhost.planner.noise_search import NoiseSearch, noise_aware_codes
 
 FloatArray = NDArray[np.float64]
 ALGORITHMS = ("ga-iadns", "ga", "round-robin")
@@ -50,6 +52,7 @@ class PlanResult:
     seed: int
     elapsed_s: float
     formation: Formation = PAPER_FORMATION
+    noise: NoisePrediction | None = None  # planned for noise: what else the plan predicts
 
     @property
     def final_xy(self) -> FloatArray:
@@ -81,7 +84,7 @@ class PlanResult:
         return None
 
     def to_json_dict(self) -> dict[str, Any]:
-        return {
+        d: dict[str, Any] = {
             "algorithm": self.algorithm,
             "explore": self.explore,
             "seed": self.seed,
@@ -99,6 +102,9 @@ class PlanResult:
             "best_fitness_per_generation": list(self.best_fitness),
             "mean_fitness_per_generation": list(self.mean_fitness),
         }
+        if self.noise is not None:
+            d["noise"] = self.noise.to_json_dict()
+        return d
 
 
 def search_params_for(algorithm: str, params: SearchParams, ga_step_m: float) -> SearchParams:
@@ -122,6 +128,7 @@ def plan(
     ga_step_m: float = DEFAULT_GA_STEP_M,
     round_robin_per_round: int = 1,
     progress: ProgressFn | None = None,
+    noise: NoiseSpec | None = None,
 ) -> PlanResult:
     """Plan a schedule of ``params.n_adj`` rounds and predict its mission.
 
@@ -129,6 +136,11 @@ def plan(
     ``objective``: "final" (Eq. 29 on the final positions, the paper's) or "trajectory" (Eq. 29
     on the geometric mean of Δd over the rounds); default the mode's ``default_objective``
     ("final" for probe, "trajectory" for predict). Deterministic for a given seed.
+
+    ``noise``: plan for noisy bearings (:mod:`simhost.planner.noise_plan`): in predict mode
+    the GA scores the expected final error under noise and its best is polished; the
+    trajectory is the seeded noisy simulation (probe: the noise-free choice of schedule, flown
+    with noisy probes) and :attr:`PlanResult.noise` holds the bound and the estimates.
     """
     t0 = time.perf_counter()
     if algorithm not in ALGORITHMS:
@@ -151,14 +163,33 @@ def plan(
     table = gene_table(formation)
     best_hist: tuple[float, ...] = ()
     mean_hist: tuple[float, ...] = ()
+    chosen: NoiseSearch | None = None
     if algorithm == "round-robin":
         codes = round_robin_codes(table, params.n_adj, round_robin_per_round)
+    elif noise is not None and mode.name == PredictMode.name:
+        model = noise.network_model(formation)
+        chosen = noise_aware_codes(
+            model,
+            params.n_adj,
+            ga,
+            np.random.default_rng(seed),
+            max_sweeps=noise.polish_sweeps,
+            progress=progress,
+        )
+        codes = chosen.codes
+        best_hist, mean_hist = chosen.best_fitness, chosen.mean_fitness
     else:
         ev = Evaluator(start, mode, search, formation, float32_transport, objective)
         out = run_ga(ev, params.n_adj, ga, np.random.default_rng(seed), progress)
         codes = out.best_codes
         best_hist, mean_hist = out.best_fitness, out.mean_fitness
-    traj = simulate_codes(start, codes[None], mode, search, formation, float32_transport)[0]
+    prediction = None
+    if noise is None:
+        traj = simulate_codes(start, codes[None], mode, search, formation, float32_transport)[0]
+    else:
+        traj, prediction = predict_noisy(
+            start, codes, mode.name, search, formation, float32_transport, noise, seed, chosen
+        )
     errs = position_errors_m(traj, formation).max(axis=-1)
     config: dict[str, Any] = {
         "search": dataclasses.asdict(search),
@@ -180,4 +211,5 @@ def plan(
         seed=seed,
         elapsed_s=time.perf_counter() - t0,
         formation=formation,
+        noise=prediction,
     )

@@ -44,6 +44,9 @@ PURE_MODULES = (
     "simhost.planner.starts",
     "simhost.planner.noisy",
     "simhost.planner.noise_fitness",
+    "simhost.planner.noise_search",
+    "simhost.planner.noise_plan",
+    "simhost.planner.probe_noisy",
 )
 
 
