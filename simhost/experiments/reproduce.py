@@ -20,6 +20,7 @@ import numpy as np
 from companion.explore import PredictMode, ProbeMode, explore_mode_names
 from companion.peje.params import SearchParams
 from protocol.geometry import PAPER_FORMATION, wrap_pi, xy_to_polar
+from simhost.experiments.noise_vs_sigma import reproduce_noise_section
 from simhost.planner.ga import GAConfig
 from simhost.planner.plan import PlanResult, plan
 from simhost.planner.starts import random_start_xy, table9_xy
@@ -446,6 +447,8 @@ def run(args: argparse.Namespace) -> int:
         f"![Fig. 30-31 GA-IADNS]({pre}fig30_31_gaiadns.png)",
         "",
     ]
+    # --- noisy bearings: error vs sigma, noise-aware planning (simhost.experiments) ----------
+    md += reproduce_noise_section(start, seed, quick, params, ga, best, p0, out, pre)
     md += [f"Total time of this run: {time.perf_counter() - t_all:.0f} s.", ""]
     summary = args.summary or (out / "summary.md")
     summary.parent.mkdir(parents=True, exist_ok=True)
