@@ -8,12 +8,20 @@ over seeds of the final max formation error, next to the worst drone's CRLB
 single-snapshot predict step (``companion.peje.predict_step``) on the same bearings.
 
     .venv/bin/python benchmarks/noise_accuracy.py [--seeds 11,12,13] [--crlb] [--plan]
-        [--plan-seeds 100-109] [--cases all|quick|none] [--ablations]
+        [--plan-seeds 100-109] [--ga-seeds 0,1,2] [--cases all|quick|none] [--ablations]
+        [--sigma-table] [--mc]
 
-``--crlb`` prints the bound for the golden and a round-robin schedule; ``--plan`` runs the GA
-with the noise-aware fitness (``simhost.planner.noise_fitness``) at 0.5 degrees and flies its
-schedule against the golden one; ``--ablations`` flies the design alternatives of
-``docs/noise.md`` (independent emitter errors, no linearisation term, deadbands...).
+``--crlb`` prints the bound for the golden and a round-robin schedule; ``--plan`` plans for
+noise at 0.5 degrees as ``emcon-simhost plan --noise-deg 0.5`` does (the GA on the covariance
+model, then the polish; ``simhost.planner.noise_search``) with the GA seeds ``--ga-seeds`` and
+flies each schedule against the golden one on the sensor seeds ``--plan-seeds``;
+``--sigma-table`` prints the final error against sigma (probe, today's predict step, the fused
+estimator with 1 and 10 snapshots, on the golden schedules and on noise-aware ones) beside the
+worst drone's bound, on the sensor seeds ``--seeds`` (``simhost.experiments.noise_vs_sigma``);
+``--mc`` measures a Monte Carlo fitness (the closed loop itself on a few planning seeds, common
+random numbers) against the covariance model: its cost and whether its ranking of schedules
+carries over to other seeds; ``--ablations`` flies the design alternatives of ``docs/noise.md``
+(independent emitter errors, no linearisation term, deadbands...).
 """
 
 from __future__ import annotations
@@ -36,53 +44,39 @@ from companion.estimation import (
     snapshot_bound_m,
 )
 from companion.estimation.network import NetworkModel
-from companion.peje import angle_emitters, predict_step
-from companion.round_logic import hold_refused
-from protocol.geometry import PAPER_FORMATION, wrap_2pi
+from companion.peje.params import SearchParams
+from protocol.geometry import PAPER_FORMATION
+from simhost.experiments.noise_vs_sigma import SigmaSetup, run_sigma_table, sigma_table_markdown
+from simhost.planner import plan
 from simhost.planner.encoding import gene_table
 from simhost.planner.ga import GAConfig, round_robin_codes, run_ga
 from simhost.planner.metrics import position_errors_m
 from simhost.planner.noise_fitness import NoiseEvaluator, expected_final_error_m
+from simhost.planner.noise_plan import NoiseSpec
+from simhost.planner.noise_search import polish_codes
 from simhost.planner.noisy import NoisyMissionConfig, simulate_noisy_mission
 from simhost.planner.starts import table9_xy
-from simhost.sensor import SensorModel
+from simhost.planner.today_noisy import simulate_today_noisy
 
 GOLDEN = Path("/work/golden/plan-predict-1.json")
+GOLDEN_PROBE = Path("/work/golden/plan-probe-1.json")
 
 
-def golden_schedule() -> list[tuple[int, ...]]:
-    if GOLDEN.is_file():
-        return [tuple(r) for r in json.loads(GOLDEN.read_text())["schedule"]]
-    from simhost.planner import plan
-
-    return list(plan(table9_xy(), explore="predict", seed=1, float32_transport=True).schedule)
+def golden_schedule(explore: str = "predict") -> list[tuple[int, ...]]:
+    """The schedule of ``emcon-simhost plan --explore M --seed 1 --float32`` (a default
+    mission's), from /work/golden when it is there."""
+    path = GOLDEN if explore == "predict" else GOLDEN_PROBE
+    if path.is_file():
+        return [tuple(r) for r in json.loads(path.read_text())["schedule"]]
+    return list(plan(table9_xy(), explore=explore, seed=1, float32_transport=True).schedule)
 
 
 def today_predict(
     start: np.ndarray, schedule: list[tuple[int, ...]], noise_rad: float, seed: int
 ) -> float:
     """Final max error of today's predict mode: one snapshot a round, no fusion."""
-    f = PAPER_FORMATION
-    model = SensorModel(noise_std_rad=noise_rad, seed=seed)
-    local = np.zeros_like(start)
-    for r, em in enumerate(schedule):
-        pos = start + local
-        tracks = model.tracks(r, em)
-        new = local.copy()
-        for k in f.non_reference_ids:
-            if k in em:
-                continue
-            rd = model.observe(k, pos[k], {j: pos[j] for j in em}, tracks)
-            b = {tracks.emitters_by_track[x.track]: x.bearing_rad for x in rd}
-            ang = angle_emitters(em, f)
-            alpha = wrap_2pi(np.array([b[j] - b[0] for j in ang]))
-            try:
-                step = predict_step(local[k], alpha, em, k, f)
-            except ValueError:
-                continue
-            new[k] = hold_refused(step.target_local_xy, local[k])
-        local = new
-    return float(position_errors_m(start + local, f).max())
+    traj = simulate_today_noisy(start, schedule, noise_rad, seed, PAPER_FORMATION)
+    return float(position_errors_m(traj[-1], PAPER_FORMATION).max())
 
 
 @dataclass(frozen=True)
@@ -220,34 +214,134 @@ def print_crlb(schedule: list[tuple[int, ...]]) -> None:
     )
 
 
-def run_plan(schedule: list[tuple[int, ...]], seeds: list[int], sigma_deg: float) -> None:
+def _finals(schedule: list[tuple[int, ...]], seeds: list[int], sigma_deg: float) -> list[float]:
+    cfg = NoisyMissionConfig(noise_std_rad=math.radians(sigma_deg))
+    return [simulate_noisy_mission(table9_xy(), schedule, cfg, s).final_max_error_m for s in seeds]
+
+
+def run_plan(
+    schedule: list[tuple[int, ...]], seeds: list[int], sigma_deg: float, ga_seeds: list[int]
+) -> None:
+    """Noise-aware plans (as ``plan --noise-deg`` makes them) against the golden schedule."""
     f = PAPER_FORMATION
     table = gene_table(f)
-    model = NetworkModel(f, math.radians(sigma_deg))
+    spec = NoiseSpec(math.radians(sigma_deg))
+    model = spec.network_model(f)
+    golden_codes = table.codes(schedule)
+    print(
+        f"\nNoise-aware planning at {sigma_deg} deg (K=1), flown closed loop on sensor seeds "
+        f"{seeds[0]}..{seeds[-1]} ({len(seeds)} seeds); model = soft-max final RMS of the "
+        "covariance model (the fitness)"
+    )
+    ref = _finals(schedule, seeds, sigma_deg)
+    ref_med = statistics.median(ref)
+    print(
+        f"  {'golden seed-1 (noise-free plan)':<44} model "
+        f"{float(expected_final_error_m(golden_codes[None], model)[0]):.3f} m  median "
+        f"{ref_med:.3f} m  mean {statistics.mean(ref):.3f} m"
+    )
+    for gs in ga_seeds:
+        for sweeps in (0, spec.polish_sweeps, 6):
+            t0 = time.perf_counter()
+            res = plan(
+                table9_xy(),
+                explore="predict",
+                seed=gs,
+                float32_transport=True,
+                noise=NoiseSpec(spec.noise_std_rad, polish_sweeps=sweeps),
+            )
+            el = time.perf_counter() - t0
+            assert res.noise is not None
+            fin = _finals(list(res.schedule), seeds, sigma_deg)
+            med = statistics.median(fin)
+            label = f"GA seed {gs}, 20x20 + {res.noise.polish_sweeps} polish sweeps"
+            print(
+                f"  {label:<44} model {res.noise.expected_error_m:.3f} m  median {med:.3f} m  "
+                f"mean {statistics.mean(fin):.3f} m  reduction {100 * (1 - med / ref_med):5.1f} %"
+                f"  (plan {el:.1f} s)"
+            )
     t0 = time.perf_counter()
     cfg = GAConfig(population=60, generations=150, mutation_p=0.05)
     out = run_ga(NoiseEvaluator(model), 30, cfg, np.random.default_rng(2))
     el = time.perf_counter() - t0
-    chosen = list(table.schedule(out.best_codes))
-    pred = {
-        name: float(expected_final_error_m(table.codes(sc)[None], model)[0])
-        for name, sc in (("golden", schedule), ("noise-aware", chosen))
-    }
+    fin = _finals(list(table.schedule(out.best_codes)), seeds, sigma_deg)
     print(
-        f"\nNoise-aware planning at {sigma_deg} deg: GA {cfg.population}x{cfg.generations} "
-        f"(seed 2, mutation {cfg.mutation_p}) on the covariance-model fitness, {el:.1f} s"
+        f"  {'GA 60x150 alone (seed 2, mutation 0.05)':<44} model "
+        f"{1 / math.sqrt(out.best_fitness[-1]):.3f} m  median {statistics.median(fin):.3f} m  "
+        f"mean {statistics.mean(fin):.3f} m  reduction "
+        f"{100 * (1 - statistics.median(fin) / ref_med):5.1f} %  (GA {el:.1f} s)"
     )
-    print(f"  chosen schedule: {[list(e) for e in chosen]}")
-    ncfg = NoisyMissionConfig(noise_std_rad=math.radians(sigma_deg))
-    res = {}
-    for name, sc in (("golden", schedule), ("noise-aware", chosen)):
-        fin = [simulate_noisy_mission(table9_xy(), sc, ncfg, s).final_max_error_m for s in seeds]
-        res[name] = statistics.median(fin)
-        print(
-            f"  {name:<12} model {pred[name]:.3f} m   closed loop median final max error "
-            f"{res[name]:.3f} m over seeds {seeds[0]}..{seeds[-1]}"
+    for name, codes in (
+        ("round-robin", round_robin_codes(table, 30, 1)),
+        ("golden", golden_codes),
+    ):
+        t0 = time.perf_counter()
+        _, e, n = polish_codes(codes, model, 6)
+        el = time.perf_counter() - t0
+        print(f"  polish of {name:<12} alone: model {e:.3f} m after {n} sweeps ({el:.1f} s)")
+
+
+def run_mc(schedule: list[tuple[int, ...]], sigma_deg: float, eval_seeds: list[int]) -> None:
+    """A Monte Carlo fitness (closed-loop median final max error on planning seeds, the same
+    seeds for every schedule) against the covariance model: cost, and whether its ranking of
+    schedules the model rates alike carries over to the evaluation seeds."""
+    plan_seeds = list(range(2000, 2000 + len(eval_seeds)))
+    print(
+        f"\nMonte Carlo fitness at {sigma_deg} deg: planning seeds {plan_seeds[0]}.."
+        f"{plan_seeds[-1]}, evaluation seeds {eval_seeds[0]}..{eval_seeds[-1]}"
+    )
+    f = PAPER_FORMATION
+    table = gene_table(f)
+    model = NoiseSpec(math.radians(sigma_deg)).network_model(f)
+    cands = {"golden": schedule}
+    for gs in range(4):
+        res = plan(
+            table9_xy(), explore="predict", seed=gs, noise=NoiseSpec(math.radians(sigma_deg))
         )
-    print(f"  reduction: {100 * (1 - res['noise-aware'] / res['golden']):.1f} % (target >= 20 %)")
+        cands[f"noise-aware, GA seed {gs}"] = list(res.schedule)
+    t0 = time.perf_counter()
+    a = {k: statistics.median(_finals(v, plan_seeds, sigma_deg)) for k, v in cands.items()}
+    per_mission = (time.perf_counter() - t0) / (len(cands) * len(plan_seeds))
+    t0 = time.perf_counter()
+    n_model = 200
+    codes = np.repeat(table.codes(schedule)[None], n_model, axis=0)
+    expected_final_error_m(codes, model)
+    per_model = (time.perf_counter() - t0) / n_model
+    b = {k: statistics.median(_finals(v, eval_seeds, sigma_deg)) for k, v in cands.items()}
+    for k in cands:
+        m = float(expected_final_error_m(table.codes(cands[k])[None], model)[0])
+        print(f"  {k:<26} model {m:.3f} m  MC planning seeds {a[k]:.3f} m  eval seeds {b[k]:.3f} m")
+    aware = [k for k in cands if k != "golden"]
+    ra = {k: i for i, k in enumerate(sorted(aware, key=a.__getitem__))}
+    rb = {k: i for i, k in enumerate(sorted(aware, key=b.__getitem__))}
+    n = len(aware)
+    rho = 1 - 6 * sum((ra[k] - rb[k]) ** 2 for k in aware) / (n * (n * n - 1))
+    print(
+        f"  rank correlation (Spearman) of the noise-aware schedules, planning vs evaluation "
+        f"seeds: {rho:+.2f}; MC cost {per_mission:.2f} s a mission ({len(plan_seeds)} per "
+        f"fitness), model {1e3 * per_model:.2f} ms a schedule"
+    )
+
+
+def run_sigma(seeds: list[int]) -> None:
+    """The final error against sigma (docs/results.md's table) on the golden schedules."""
+    table = gene_table(PAPER_FORMATION)
+    setup = SigmaSetup(
+        start_xy=table9_xy(),
+        probe_codes=table.codes(golden_schedule("probe")),
+        predict_codes=table.codes(golden_schedule("predict")),
+        params=SearchParams(),
+        ga=GAConfig(),
+        plan_seed=1,
+        seeds=tuple(seeds),
+    )
+    print(
+        f"\nFinal max error against sigma: golden seed-1 probe and predict schedules, noise-aware "
+        f"schedules planned with seed 1, sensor seeds {seeds}; median [25 %, 75 %] over seeds"
+    )
+    rows = run_sigma_table(setup, progress=lambda line: print("  " + line, flush=True))
+    print()
+    print("\n".join(sigma_table_markdown(rows)))
 
 
 ABLATIONS: tuple[tuple[str, float, dict, dict, dict], ...] = (
@@ -307,7 +401,10 @@ def main() -> None:
     ap.add_argument("--plan", action="store_true")
     ap.add_argument("--plan-seeds", default="100-109")
     ap.add_argument("--plan-sigma-deg", type=float, default=0.5)
+    ap.add_argument("--ga-seeds", default="1", help="GA seeds of the noise-aware plans")
     ap.add_argument("--ablations", action="store_true")
+    ap.add_argument("--sigma-table", action="store_true")
+    ap.add_argument("--mc", action="store_true")
     args = ap.parse_args()
     schedule = golden_schedule()
     seeds = _seeds(args.seeds)
@@ -317,7 +414,11 @@ def main() -> None:
     if args.crlb:
         print_crlb(schedule)
     if args.plan:
-        run_plan(schedule, _seeds(args.plan_seeds), args.plan_sigma_deg)
+        run_plan(schedule, _seeds(args.plan_seeds), args.plan_sigma_deg, _seeds(args.ga_seeds))
+    if args.mc:
+        run_mc(schedule, args.plan_sigma_deg, _seeds(args.plan_seeds))
+    if args.sigma_table:
+        run_sigma(seeds)
     if args.ablations:
         run_ablations(schedule, seeds)
 

@@ -41,7 +41,7 @@ IntArray = NDArray[np.int64]
 #: Formations with more gene codes than this are not polished (every code is tried per round):
 #: the paper's has 37, ``circle:200:400`` 19,702.
 MAX_POLISH_CODES = 256
-DEFAULT_POLISH_SWEEPS = 4
+DEFAULT_POLISH_SWEEPS = 2
 
 
 @dataclass(frozen=True, eq=False)
