@@ -95,18 +95,24 @@ class SigmaSetup:
     snapshots: tuple[int, ...] = SNAPSHOTS
     noise_aware: bool = True
     formation: Formation = PAPER_FORMATION
-    _chosen: dict[tuple[float, int], IntArray] = field(default_factory=dict)
+    _chosen: dict[tuple[float, int], tuple[IntArray, float]] = field(default_factory=dict)
 
     def noise_aware_codes(self, sigma_deg: float, snapshots: int) -> IntArray:
         """The noise-aware schedule for sigma and K (planned once, as ``plan`` plans it)."""
         key = (sigma_deg, snapshots)
         if key not in self._chosen:
+            t0 = time.perf_counter()
             model = NoiseSpec(math.radians(sigma_deg), snapshots).network_model(self.formation)
             out = noise_aware_codes(
                 model, self.params.n_adj, self.ga, np.random.default_rng(self.plan_seed)
             )
-            self._chosen[key] = out.codes
-        return self._chosen[key]
+            self._chosen[key] = (out.codes, time.perf_counter() - t0)
+        return self._chosen[key][0]
+
+    def planning_s(self, sigma_deg: float, snapshots: int) -> float:
+        """How long :meth:`noise_aware_codes` took to plan for sigma and K."""
+        self.noise_aware_codes(sigma_deg, snapshots)
+        return self._chosen[(sigma_deg, snapshots)][1]
 
 
 def _final_max(positions_xy: NDArray[np.float64], formation: Formation) -> float:
@@ -134,6 +140,8 @@ def run_sigma_table(
             if setup.noise_aware:
                 cases.append(("fused-noise-aware", k))
         for method, k in cases:
+            if method == "fused-noise-aware":
+                setup.noise_aware_codes(sigma_deg, k)  # planned before the missions are timed
             t0 = time.perf_counter()
             if method == "probe":
                 codes = setup.probe_codes
@@ -329,9 +337,8 @@ def compare_noise_aware(setup: SigmaSetup, sigma_deg: float = COMPARE_SIGMA_DEG)
     table = gene_table(f)
     spec = NoiseSpec(math.radians(sigma_deg))
     model = spec.network_model(f)
-    t0 = time.perf_counter()
     aware = setup.noise_aware_codes(sigma_deg, 1)
-    planning = time.perf_counter() - t0
+    planning = setup.planning_s(sigma_deg, 1)
     cfg = spec.mission_config(f, False)
     finals = {}
     for name, codes in (("free", setup.predict_codes), ("aware", aware)):
