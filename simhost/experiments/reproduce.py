@@ -29,6 +29,7 @@ from companion.peje.params import SearchParams
 from protocol.formation_cli import add_formation_arguments, formation_from_args
 from protocol.formation_spec import formation_spec
 from protocol.geometry import PAPER_FORMATION, Formation, wrap_pi, xy_to_polar
+from simhost.experiments.noise_vs_sigma import reproduce_noise_section
 from simhost.planner.ga import GAConfig
 from simhost.planner.plan import PlanResult, plan
 from simhost.planner.starts import default_start_spec, random_start_xy, start_positions
@@ -537,6 +538,8 @@ def run(args: argparse.Namespace) -> int:
         f"![Fig. 30-31 GA-IADNS]({pre}{name_gi})",
         "",
     ]
+    # --- noisy bearings: error vs sigma, noise-aware planning (simhost.experiments) ----------
+    md += reproduce_noise_section(start, seed, quick, params, ga, best, p0, out, pre)
     md += [f"Total time of this run: {time.perf_counter() - t_all:.0f} s.", ""]
     summary = args.summary or (out / "summary.md")
     summary.parent.mkdir(parents=True, exist_ok=True)

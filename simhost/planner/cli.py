@@ -15,6 +15,7 @@ from protocol.formation_cli import add_formation_arguments, formation_from_args
 from protocol.geometry import Formation
 from simhost.planner.encoding import gene_table
 from simhost.planner.ga import OBJECTIVES, GAConfig
+from simhost.planner.noise_cli import add_noise_arguments, noise_from_args, noise_summary
 from simhost.planner.plan import ALGORITHMS, DEFAULT_GA_STEP_M, PlanResult, plan
 from simhost.planner.starts import (
     DEFAULT_RANDOM_START,
@@ -91,6 +92,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     a("--round-robin-per-round", type=int, default=1, choices=(0, 1, 2))
     a("--json", type=Path, default=None, help="write the result here")
     add_search_arguments(parser)
+    add_noise_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -99,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
         if args.start is None:
             args.start = default_start_spec(formation)
         start = start_positions(args.start, formation)
+        noise = noise_from_args(args)
     except (InvalidSearchParams, InvalidStart, ValueError) as exc:
         print(f"emcon-simhost plan: {exc}", file=sys.stderr)
         return 2
@@ -127,6 +130,7 @@ def run(args: argparse.Namespace) -> int:
             ga_step_m=args.ga_step,
             round_robin_per_round=args.round_robin_per_round,
             progress=progress,
+            noise=noise,
         )
     except ValueError as exc:
         print(f"emcon-simhost plan: {exc}", file=sys.stderr)
@@ -149,6 +153,8 @@ def run(args: argparse.Namespace) -> int:
         f"max error {result.max_error_m:.3e} m, {polar}1 mm after round {within}, "
         f"{result.elapsed_s:.3f} s{held}"
     )
+    if (line := noise_summary(result)) is not None:
+        print(line)
     table = gene_table(result.formation)
     for r, e in enumerate(result.schedule):
         held = np.nonzero(table.held_rows([table.code_of(e)])[0])[0]
