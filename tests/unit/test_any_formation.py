@@ -214,7 +214,8 @@ def test_papers_circle_keeps_its_closed_form() -> None:
 def _gauss_newton_reference(
     tgt: np.ndarray, f0: np.ndarray, em: np.ndarray, w: np.ndarray, start: np.ndarray
 ) -> np.ndarray:
-    """The (B, E, 2) form the per-slot batched Gauss-Newton replaced (8 iterations)."""
+    """The (B, E, 2) form the per-slot batched Gauss-Newton replaced (8 iterations; rank-1
+    normal equations take the min-norm step b / trace)."""
     p = start.copy()
     for _ in range(8):
         alpha, g = alpha_and_gradient(p, f0, em)
@@ -225,12 +226,15 @@ def _gauss_newton_reference(
         a22 = np.sum(wg[..., 1] * g[..., 1], axis=-1)
         b1 = np.sum(wg[..., 0] * r, axis=-1)
         b2 = np.sum(wg[..., 1] * r, axis=-1)
-        lam = 1e-12 * (a11 + a22)
+        tr = a11 + a22
+        rank1 = (a11 * a22 - a12 * a12 <= 1e-10 * (tr * tr))[..., None]
+        lam = 1e-12 * tr
         a11 = a11 + lam
         a22 = a22 + lam
         det = a11 * a22 - a12 * a12
         with np.errstate(divide="ignore", invalid="ignore"):
-            step = np.stack([(a22 * b1 - a12 * b2) / det, (a11 * b2 - a12 * b1) / det], axis=-1)
+            full = np.stack([(a22 * b1 - a12 * b2) / det, (a11 * b2 - a12 * b1) / det], axis=-1)
+            step = np.where(rank1, np.stack([b1 / tr, b2 / tr], axis=-1), full)
         p = p + np.where(np.isfinite(step), step, 0.0)
     return p
 
