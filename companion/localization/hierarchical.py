@@ -11,6 +11,13 @@
 Once one track is identified and the receiver located, the remaining tracks are labelled by the
 candidate whose predicted angle at the fix matches the measured one (ours; the paper only needs
 the position). Nothing is guessed: an unresolved track is reported with its candidates.
+
+Noise (``noise_std_rad``, per bearing): the intervals are widened by ``N_SIGMA`` times the std of
+one angle (``sigma*sqrt(2)``). The match of a remaining track is a z-test whose variance carries
+the fix's own error: the predicted angle at the two-angle fix depends on the noise of FY00, FY01
+and the identified track's bearings, the measured one on FY00's and the track's (see
+:func:`angle_z2`); a track is labelled only if exactly one candidate passes (``z^2 <= N_SIGMA^2``)
+and every other is worse by ``MARGIN_CHI2``. Noise-free, the match is the fixed 1e-7 rad tolerance.
 """
 
 from __future__ import annotations
@@ -29,6 +36,7 @@ from companion.localization.angle_table import (
 from companion.localization.errors import DegenerateGeometry
 from companion.localization.identification import (
     DEFAULT_DEVIATION_M,
+    MARGIN_CHI2,
     AngleObservation,
     Candidate,
     Identification,
@@ -37,6 +45,7 @@ from companion.localization.identification import (
     observation_from_bearings,
     shared_labels,
 )
+from companion.localization.locate import _predicted
 from companion.localization.trilateration import trilaterate
 from protocol.geometry import PAPER_FORMATION, Formation, bearing_angle, polar_to_xy, wrap_pi
 
@@ -80,6 +89,37 @@ def _fix(
     return float(xy[0]), float(xy[1])
 
 
+def angle_z2(
+    formation: Formation,
+    fix_xy: np.ndarray,
+    emitter: int,
+    candidates: tuple[int, ...] | list[int],
+    alpha_rad: float,
+    noise_std_rad: float,
+) -> np.ndarray:
+    """z^2 of ``alpha_rad`` (a track's measured angle) against each candidate's predicted angle at
+    the two-angle fix ``fix_xy`` (from ``alpha1`` and FY0``emitter``'s angle).
+
+    Linearised: the fix moves by ``J2^-1 (d alpha1, d alpha_X)``, so the difference
+    ``predicted - measured`` is ``c1 (n1 - n0) + c2 (nX - n0) - (nk - n0)`` in the bearing noises
+    ``n`` (``(c1, c2) = grad alpha_k^T J2^-1``) with variance
+    ``sigma^2 ((c1 + c2 - 1)^2 + c1^2 + c2^2 + 1)``. inf where the fix is singular.
+    """
+    ref = formation.desired_xy(0)
+    em = np.stack([formation.desired_xy(k) for k in (1, emitter, *candidates)])
+    pred, jac = _predicted(np.asarray(fix_xy, dtype=float)[None], ref, em[None])
+    j2 = jac[0, :2]
+    det = float(j2[0, 0] * j2[1, 1] - j2[0, 1] * j2[1, 0])
+    if not (math.isfinite(det) and det != 0.0):
+        return np.full(len(candidates), np.inf)
+    c = jac[0, 2:] @ np.linalg.inv(j2)
+    var = noise_std_rad**2 * ((c.sum(axis=1) - 1.0) ** 2 + (c**2).sum(axis=1) + 1.0)
+    d = wrap_pi(pred[0, 2:] - alpha_rad)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z2 = d**2 / var
+    return np.where(np.isfinite(z2), z2, np.inf)
+
+
 def identify_hierarchical(
     obs: AngleObservation,
     formation: Formation = PAPER_FORMATION,
@@ -111,18 +151,35 @@ def identify_hierarchical(
         for t2, a2 in obs.unknown:
             if t2 == t:
                 continue
-            pool = cands.get(t2) or candidate_emitters(formation, intervals, y, a2, tol)
-            fits = [
-                k
-                for k in pool
-                if k != x
-                and abs(float(wrap_pi(bearing_angle(p, np.zeros(2), formation.desired_xy(k)) - a2)))
-                <= label_tol
-            ]
+            if sigma > 0.0:
+                pool = tuple(k for k in formation.non_reference_ids if k not in (y, x))
+                z2 = angle_z2(formation, p, x, pool, a2, noise_std_rad)
+                best = float(z2.min())
+                fits = [
+                    k
+                    for k, z in sorted(zip(pool, z2, strict=True), key=lambda kz: kz[1])
+                    if best <= N_SIGMA**2 and (z <= N_SIGMA**2 or z < best + MARGIN_CHI2)
+                ]
+            else:
+                pool = cands.get(t2) or candidate_emitters(formation, intervals, y, a2, tol)
+                fits = [
+                    k
+                    for k in pool
+                    if k != x
+                    and abs(
+                        float(wrap_pi(bearing_angle(p, np.zeros(2), formation.desired_xy(k)) - a2))
+                    )
+                    <= label_tol
+                ]
             if len(fits) == 1:
                 labels.append((t2, fits[0]))
             else:
                 unresolved.append((t2, tuple(fits or pool)))
+        taken = [k for _, k in labels]
+        if len(set(taken)) < len(taken):  # two tracks matched one emitter: neither is settled
+            twice = {k for k in taken if taken.count(k) > 1}
+            unresolved += [(t2, (k,)) for t2, k in labels[1:] if k in twice]
+            labels = [(t2, k) for t2, k in labels if t2 == t or k not in twice]
         dist = float(math.dist(xy, desired))
         return Identification(
             status="identified",

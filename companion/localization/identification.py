@@ -7,6 +7,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+import numpy as np
+
 from companion.localization.errors import DuplicateEmitter
 from companion.localization.validation import check_angle, check_receiver
 from protocol.geometry import Formation, wrap_2pi
@@ -15,6 +17,9 @@ Status = Literal["identified", "ambiguous", "inconsistent"]
 
 #: Default assumed maximum deviation of a receiver from its desired place (paper: 20 % of R).
 DEFAULT_DEVIATION_M = 20.0
+#: Decision rule under stated noise (both methods): a unique answer must beat the runner-up by
+#: this much χ² (a likelihood ratio of exp(2) ~ 7.4), otherwise the result is ambiguous.
+MARGIN_CHI2 = 4.0
 
 
 @dataclass(frozen=True)
@@ -140,7 +145,26 @@ def shared_labels(
 
 
 def alpha_noise_std(noise_std_rad: float) -> float:
-    """Std of a bearing *angle* (difference of two bearings) for a per-bearing noise std."""
+    """Std of a bearing *angle* (difference of two bearings) for a per-bearing noise std.
+
+    This is the marginal std of one angle. Angles of one observation are correlated (each carries
+    FY00's bearing noise): use :func:`angle_chi2` for a joint test, not this std per angle.
+    """
     if not (math.isfinite(noise_std_rad) and noise_std_rad >= 0):
         raise ValueError(f"noise_std_rad must be finite and >= 0, got {noise_std_rad!r}")
     return math.sqrt(2.0) * noise_std_rad
+
+
+def angle_chi2(residuals_rad: np.ndarray, noise_std_rad: float) -> np.ndarray:
+    """Mahalanobis χ² of bearing-angle residuals (last axis: the ``n`` angles of one observation).
+
+    The angles are ``alpha_j = b_j - b_0`` with independent per-bearing noise of std ``sigma``, so
+    their covariance is ``sigma^2 (I + 1 1^T)`` (std ``sigma*sqrt(2)`` each, correlation 1/2 through
+    FY00's shared bearing) and its inverse ``(I - 1 1^T / (n + 1)) / sigma^2``:
+    ``chi2 = (sum r^2 - (sum r)^2 / (n + 1)) / sigma^2``. At the true position it is exactly
+    chi2(n)-distributed (Gaussian bearings); treating the angles as independent with std
+    ``sigma*sqrt(2)`` (``sum r^2 / (2 sigma^2)``) is not.
+    """
+    r = np.asarray(residuals_rad, dtype=float)
+    n = r.shape[-1]
+    return (np.sum(r * r, axis=-1) - np.sum(r, axis=-1) ** 2 / (n + 1)) / noise_std_rad**2
