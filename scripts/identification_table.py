@@ -72,7 +72,12 @@ def rows_for(
         truth = dict(zip(tracks, xs, strict=True))
         for name, method in METHODS:
             res = method(y, b0, b1, tracks, deviation_m=deviation_m, noise_std_rad=sigma)
-            if res.status == "identified":
+            if res.status == "identified" and res.unresolved:
+                # some tracks left unlabelled: the companion holds (``perceive`` raises Ambiguous)
+                counts[name]["ambiguous"] += 1
+                if any(truth[tr] != k for tr, k in res.labels):
+                    counts[name]["wrong labels in partial"] += 1
+            elif res.status == "identified":
                 ok = all(truth[tr] == k for tr, k in res.labels)
                 counts[name]["correct" if ok else "wrong"] += 1
                 if ok:

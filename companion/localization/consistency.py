@@ -14,21 +14,20 @@ Unique survivor -> identified; several -> ambiguous with every candidate; none -
 Hypotheses are pruned per track first (the two-angle fix with FY00, FY01 and that track alone must
 already be plausible), so the search stays small for any number of tracks.
 
-With stated noise (``noise_std_rad > 0``) the two tests above are replaced by one exact test
-(:func:`disk_min_chi2`): a labelling is plausible if some point within ``deviation_m`` of the
-desired place explains its ``n = m + 1`` angles, i.e. the smallest correlated χ²
-(:func:`~companion.localization.identification.angle_chi2`) over that disk is below the
-chi2(n) ``1 - significance`` quantile. At the true position that χ² is exactly chi2(n) (Gaussian
-bearings, no linearisation), and the disk minimum is no larger, so the true labelling is rejected
-with probability at most ``significance`` whatever the geometry. A unique survivor must also beat
-the runner-up by ``MARGIN_CHI2`` (a likelihood ratio of ``exp(MARGIN_CHI2 / 2)``), otherwise the
-result is ambiguous with both. Noise-free, the tests above stay as they were.
+With stated noise (``noise_std_rad > 0``, per bearing) the two tests above are replaced by one
+test (``identification.disk_min_chi2``): a labelling is plausible if some point within
+``deviation_m`` of the desired place explains its ``n = m + 1`` angles, i.e. the smallest
+correlated χ² (``identification.angle_chi2``: the angles share FY00's bearing noise) over that
+disk is at most the chi2(n) ``1 - significance`` quantile. At the true position that χ² is exactly
+chi2(n)-distributed (Gaussian bearings, no linearisation) and the disk minimum is no larger, so
+the true labelling is rejected with probability at most ``significance`` whatever the geometry.
+A unique survivor must also beat the runner-up by ``MARGIN_CHI2``, otherwise the result is
+ambiguous with both. Noise-free, the tests above are unchanged.
 """
 
 from __future__ import annotations
 
 import itertools
-import math
 from collections.abc import Mapping
 
 import numpy as np
@@ -41,21 +40,17 @@ from companion.localization.identification import (
     Candidate,
     Identification,
     alpha_noise_std,
-    angle_chi2,
+    disk_min_chi2,
     observation_from_alphas,
     observation_from_bearings,
     shared_labels,
 )
-from companion.localization.locate import BatchFix, _predicted, linear_start, solve_batch
-from protocol.geometry import PAPER_FORMATION, TWO_PI, Formation, wrap_pi
+from companion.localization.locate import BatchFix, linear_start, solve_batch
+from protocol.geometry import PAPER_FORMATION, Formation
 
 ROUNDING_STD_RAD = 1e-9
 N_SIGMA = 4.0
 DEFAULT_SIGNIFICANCE = 1e-4
-#: Boundary samples of the deviation circle and golden-section steps of :func:`disk_min_chi2`.
-BOUNDARY_SAMPLES = 128
-GOLDEN_STEPS = 10
-GLS_STEPS = 8
 
 
 def _plausible(
@@ -88,113 +83,6 @@ def _plausible(
         margin = np.full(len(ok), 1e-6)
     ok &= dist <= deviation_m + margin
     return ok, stat, dist
-
-
-def _chi2_at(
-    p: np.ndarray, ref: np.ndarray, em: np.ndarray, alphas: np.ndarray, noise_std_rad: float
-) -> np.ndarray:
-    """Correlated χ² of each problem's angles at points ``p`` (B, K, 2) -> (B, K); inf if NaN."""
-    b, k = p.shape[:2]
-    pred, _ = _predicted(p.reshape(b * k, 2), ref, np.repeat(em, k, axis=0))
-    r = wrap_pi(pred - np.repeat(alphas, k, axis=0))
-    c = angle_chi2(r, noise_std_rad).reshape(b, k)
-    return np.where(np.isfinite(c), c, np.inf)
-
-
-def _gls(
-    ref: np.ndarray, em: np.ndarray, alphas: np.ndarray, p0: np.ndarray, noise_std_rad: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Gauss-Newton on the correlated χ² from ``p0`` (B, 2): points and their χ² (inf if none)."""
-    n = alphas.shape[1]
-    p = np.where(np.isfinite(p0), p0, 0.0)
-    pred, jac = _predicted(p, ref, em)
-    r = wrap_pi(pred - alphas)
-    cost = angle_chi2(r, noise_std_rad)
-    cost = np.where(np.isfinite(cost) & np.isfinite(p0).all(axis=1), cost, np.inf)
-    for _ in range(GLS_STEPS):
-        sj, sr = jac.sum(axis=1), r.sum(axis=1)
-        jtj = np.einsum("bmi,bmj->bij", jac, jac) - sj[:, :, None] * sj[:, None, :] / (n + 1)
-        jtr = np.einsum("bmi,bm->bi", jac, r) - sj * sr[:, None] / (n + 1)
-        det = jtj[:, 0, 0] * jtj[:, 1, 1] - jtj[:, 0, 1] ** 2
-        with np.errstate(divide="ignore", invalid="ignore"):
-            step = -np.stack(
-                [
-                    (jtj[:, 1, 1] * jtr[:, 0] - jtj[:, 0, 1] * jtr[:, 1]) / det,
-                    (jtj[:, 0, 0] * jtr[:, 1] - jtj[:, 1, 0] * jtr[:, 0]) / det,
-                ],
-                axis=-1,
-            )
-        step[~(np.isfinite(step).all(axis=1) & np.isfinite(cost))] = 0.0
-        p_new = p + step
-        pred_n, jac_n = _predicted(p_new, ref, em)
-        r_n = wrap_pi(pred_n - alphas)
-        c_new = angle_chi2(r_n, noise_std_rad)
-        better = c_new < cost
-        p[better], cost[better], r[better], jac[better] = (
-            p_new[better],
-            c_new[better],
-            r_n[better],
-            jac_n[better],
-        )
-        if not (better & (np.hypot(step[:, 0], step[:, 1]) > 1e-9)).any():
-            break
-    return p, cost
-
-
-def disk_min_chi2(
-    reference_xy: np.ndarray,
-    emitter_xys: np.ndarray,
-    alphas_rad: np.ndarray,
-    start_xy: np.ndarray,
-    centre_xy: np.ndarray,
-    radius_m: float,
-    noise_std_rad: float,
-) -> np.ndarray:
-    """Smallest correlated χ² of each problem's angles over the disk ``|p - centre| <= radius``.
-
-    ``emitter_xys`` (B, m, 2), ``alphas_rad`` (B, m), ``start_xy`` (B, 2) a start for the interior
-    minimum (the least-squares fix; NaN allowed). The interior candidate is the Gauss-Newton
-    minimum from the start if it lies in the disk; the boundary minimum comes from
-    ``BOUNDARY_SAMPLES`` samples of the circle polished by golden-section search. Any error only
-    makes the result larger than the true minimum (it is the χ² at a point of the disk).
-    """
-    ref = np.asarray(reference_xy, dtype=float)
-    em = np.asarray(emitter_xys, dtype=float)
-    al = np.asarray(alphas_rad, dtype=float)
-    c = np.asarray(centre_xy, dtype=float)
-    p_in, c_in = _gls(ref, em, al, np.asarray(start_xy, dtype=float), noise_std_rad)
-    inside = np.hypot(*(p_in - c).T) <= radius_m
-    best = np.where(inside, c_in, np.inf)
-    if radius_m <= 0.0:
-        return np.minimum(
-            best,
-            _chi2_at(np.broadcast_to(c, (len(al), 1, 2)).copy(), ref, em, al, noise_std_rad)[:, 0],
-        )
-
-    def on_circle(theta: np.ndarray) -> np.ndarray:
-        return c + radius_m * np.stack([np.cos(theta), np.sin(theta)], axis=-1)
-
-    theta = np.linspace(0.0, TWO_PI, BOUNDARY_SAMPLES, endpoint=False)
-    grid = _chi2_at(
-        np.broadcast_to(on_circle(theta), (len(al), BOUNDARY_SAMPLES, 2)).copy(),
-        ref,
-        em,
-        al,
-        noise_std_rad,
-    )
-    i = np.argmin(grid, axis=1)
-    edge = grid[np.arange(len(al)), i]
-    dt = TWO_PI / BOUNDARY_SAMPLES
-    lo, hi = theta[i] - dt, theta[i] + dt
-    g = (math.sqrt(5.0) - 1.0) / 2.0
-    for _ in range(GOLDEN_STEPS):
-        ab = np.stack([hi - g * (hi - lo), lo + g * (hi - lo)], axis=-1)
-        f = _chi2_at(on_circle(ab), ref, em, al, noise_std_rad)
-        left = f[:, 0] < f[:, 1]
-        hi = np.where(left, ab[:, 1], hi)
-        lo = np.where(left, lo, ab[:, 0])
-        edge = np.minimum(edge, f.min(axis=1))
-    return np.minimum(best, edge)
 
 
 def identify_consistent(

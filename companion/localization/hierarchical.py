@@ -27,6 +27,7 @@ import math
 from collections.abc import Mapping
 
 import numpy as np
+from scipy.stats import chi2
 
 from companion.localization.angle_table import (
     DeviationIntervals,
@@ -41,17 +42,20 @@ from companion.localization.identification import (
     Candidate,
     Identification,
     alpha_noise_std,
+    disk_min_chi2,
     observation_from_alphas,
     observation_from_bearings,
     shared_labels,
 )
-from companion.localization.locate import _predicted
+from companion.localization.locate import linear_start
 from companion.localization.trilateration import trilaterate
 from protocol.geometry import PAPER_FORMATION, Formation, bearing_angle, polar_to_xy, wrap_pi
 
 #: Interval tolerance for rounding, and the number of noise sigmas the intervals are widened by.
 ROUNDING_TOL_RAD = 1e-9
 N_SIGMA = 4.0
+#: With stated noise: the χ² tests' false-rejection probability (of the true emitter).
+SIGNIFICANCE = 1e-4
 
 _INTERVAL_CACHE: dict[tuple[Formation, float], DeviationIntervals] = {}
 
@@ -89,35 +93,72 @@ def _fix(
     return float(xy[0]), float(xy[1])
 
 
-def angle_z2(
+def track_chi2(
     formation: Formation,
-    fix_xy: np.ndarray,
-    emitter: int,
-    candidates: tuple[int, ...] | list[int],
-    alpha_rad: float,
+    obs: AngleObservation,
+    alphas_rad: tuple[float, ...],
+    emitters: tuple[tuple[int, ...], ...],
+    deviation_m: float,
     noise_std_rad: float,
 ) -> np.ndarray:
-    """z^2 of ``alpha_rad`` (a track's measured angle) against each candidate's predicted angle at
-    the two-angle fix ``fix_xy`` (from ``alpha1`` and FY0``emitter``'s angle).
-
-    Linearised: the fix moves by ``J2^-1 (d alpha1, d alpha_X)``, so the difference
-    ``predicted - measured`` is ``c1 (n1 - n0) + c2 (nX - n0) - (nk - n0)`` in the bearing noises
-    ``n`` (``(c1, c2) = grad alpha_k^T J2^-1``) with variance
-    ``sigma^2 ((c1 + c2 - 1)^2 + c1^2 + c2^2 + 1)``. inf where the fix is singular.
-    """
+    """Disk χ² (``disk_min_chi2``) of ``alpha1`` plus ``alphas_rad`` read as the emitters of each
+    row of ``emitters``: how well the best point within ``deviation_m`` explains them."""
     ref = formation.desired_xy(0)
-    em = np.stack([formation.desired_xy(k) for k in (1, emitter, *candidates)])
-    pred, jac = _predicted(np.asarray(fix_xy, dtype=float)[None], ref, em[None])
-    j2 = jac[0, :2]
-    det = float(j2[0, 0] * j2[1, 1] - j2[0, 1] * j2[1, 0])
-    if not (math.isfinite(det) and det != 0.0):
-        return np.full(len(candidates), np.inf)
-    c = jac[0, 2:] @ np.linalg.inv(j2)
-    var = noise_std_rad**2 * ((c.sum(axis=1) - 1.0) ** 2 + (c**2).sum(axis=1) + 1.0)
-    d = wrap_pi(pred[0, 2:] - alpha_rad)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        z2 = d**2 / var
-    return np.where(np.isfinite(z2), z2, np.inf)
+    em = np.stack([np.stack([formation.desired_xy(k) for k in (1, *row)]) for row in emitters])
+    al = np.tile(np.array([obs.alpha1_rad, *alphas_rad]), (len(emitters), 1))
+    start = linear_start(ref, em, al)[0]
+    centre = formation.desired_xy(obs.receiver)
+    return disk_min_chi2(ref, em, al, start, centre, deviation_m, noise_std_rad)
+
+
+def _label_by_chi2(
+    formation: Formation,
+    obs: AngleObservation,
+    intervals: DeviationIntervals,
+    cands: dict[int, tuple[int, ...]],
+    first: tuple[int, float, int],
+    tol: float,
+    deviation_m: float,
+    noise_std_rad: float,
+) -> tuple[list[tuple[int, int]], list[tuple[int, tuple[int, ...]]]]:
+    """With stated noise: label the tracks other than ``first`` (track, alpha, emitter).
+
+    A track's candidates are the emitters whose widened Table 8 interval holds its angle; each is
+    tested with ``track_chi2`` on ``alpha1``, the labelled tracks' angles and its own, against the
+    chi2 ``1 - SIGNIFICANCE`` quantile. Exactly one passing, and every other worse by
+    ``MARGIN_CHI2``, labels the track, which then joins the angles the remaining ones are tested
+    with; passes repeat until none is settled. Returns ``(labels, unresolved)``.
+    """
+    known = [first]
+    todo = [(t2, a2) for t2, a2 in obs.unknown if t2 != first[0]]
+    fits_of: dict[int, tuple[int, ...]] = {}
+    progress = True
+    while todo and progress:
+        progress = False
+        for t2, a2 in list(todo):
+            used = {k for _, _, k in known}
+            found = cands.get(t2) or candidate_emitters(formation, intervals, obs.receiver, a2, tol)
+            pool = tuple(k for k in found if k not in used)
+            angles = (*(ak for _, ak, _ in known), a2)
+            rows = tuple((*(k for _, _, k in known), k2) for k2 in pool)
+            stat = (
+                track_chi2(formation, obs, angles, rows, deviation_m, noise_std_rad)
+                if pool
+                else np.zeros(0)
+            )
+            q = chi2.ppf(1.0 - SIGNIFICANCE, len(angles) + 1)
+            best = float(stat.min()) if pool else math.inf
+            fits = tuple(
+                k
+                for k, c in sorted(zip(pool, stat, strict=True), key=lambda kc: kc[1])
+                if best <= q and (c <= q or c < best + MARGIN_CHI2)
+            )
+            fits_of[t2] = fits or pool
+            if len(fits) == 1:
+                known.append((t2, a2, fits[0]))
+                todo.remove((t2, a2))
+                progress = True
+    return [(t2, k) for t2, _, k in known], [(t2, fits_of[t2]) for t2, _ in todo]
 
 
 def identify_hierarchical(
@@ -144,42 +185,33 @@ def identify_hierarchical(
         xy = _fix(formation, obs, a, x)
         if xy is None:
             continue
+        if sigma > 0.0:
+            stat_x = track_chi2(formation, obs, (a,), ((x,),), deviation_m, noise_std_rad)[0]
+            if stat_x > chi2.ppf(1.0 - SIGNIFICANCE, 2):
+                continue  # no point within the deviation explains alpha1 with FY0X
         labels = [(t, x)]
         unresolved = []
         p = np.array(xy)
         label_tol = 1e-7 + 2.0 * N_SIGMA * sigma
-        for t2, a2 in obs.unknown:
+        if sigma > 0.0:
+            labels, unresolved = _label_by_chi2(
+                formation, obs, intervals, cands, (t, a, x), tol, deviation_m, noise_std_rad
+            )
+        for t2, a2 in () if sigma > 0.0 else obs.unknown:
             if t2 == t:
                 continue
-            if sigma > 0.0:
-                pool = tuple(k for k in formation.non_reference_ids if k not in (y, x))
-                z2 = angle_z2(formation, p, x, pool, a2, noise_std_rad)
-                best = float(z2.min())
-                fits = [
-                    k
-                    for k, z in sorted(zip(pool, z2, strict=True), key=lambda kz: kz[1])
-                    if best <= N_SIGMA**2 and (z <= N_SIGMA**2 or z < best + MARGIN_CHI2)
-                ]
-            else:
-                pool = cands.get(t2) or candidate_emitters(formation, intervals, y, a2, tol)
-                fits = [
-                    k
-                    for k in pool
-                    if k != x
-                    and abs(
-                        float(wrap_pi(bearing_angle(p, np.zeros(2), formation.desired_xy(k)) - a2))
-                    )
-                    <= label_tol
-                ]
+            pool = cands.get(t2) or candidate_emitters(formation, intervals, y, a2, tol)
+            fits = [
+                k
+                for k in pool
+                if k != x
+                and abs(float(wrap_pi(bearing_angle(p, np.zeros(2), formation.desired_xy(k)) - a2)))
+                <= label_tol
+            ]
             if len(fits) == 1:
                 labels.append((t2, fits[0]))
             else:
                 unresolved.append((t2, tuple(fits or pool)))
-        taken = [k for _, k in labels]
-        if len(set(taken)) < len(taken):  # two tracks matched one emitter: neither is settled
-            twice = {k for k in taken if taken.count(k) > 1}
-            unresolved += [(t2, (k,)) for t2, k in labels[1:] if k in twice]
-            labels = [(t2, k) for t2, k in labels if t2 == t or k not in twice]
         dist = float(math.dist(xy, desired))
         return Identification(
             status="identified",

@@ -10,8 +10,9 @@ from typing import Any, Literal
 import numpy as np
 
 from companion.localization.errors import DuplicateEmitter
+from companion.localization.locate import _predicted
 from companion.localization.validation import check_angle, check_receiver
-from protocol.geometry import Formation, wrap_2pi
+from protocol.geometry import TWO_PI, Formation, wrap_2pi, wrap_pi
 
 Status = Literal["identified", "ambiguous", "inconsistent"]
 
@@ -20,6 +21,10 @@ DEFAULT_DEVIATION_M = 20.0
 #: Decision rule under stated noise (both methods): a unique answer must beat the runner-up by
 #: this much χ² (a likelihood ratio of exp(2) ~ 7.4), otherwise the result is ambiguous.
 MARGIN_CHI2 = 4.0
+#: Boundary samples of the deviation circle and golden-section steps of :func:`disk_min_chi2`.
+BOUNDARY_SAMPLES = 128
+GOLDEN_STEPS = 10
+GLS_STEPS = 8
 
 
 @dataclass(frozen=True)
@@ -168,3 +173,110 @@ def angle_chi2(residuals_rad: np.ndarray, noise_std_rad: float) -> np.ndarray:
     r = np.asarray(residuals_rad, dtype=float)
     n = r.shape[-1]
     return (np.sum(r * r, axis=-1) - np.sum(r, axis=-1) ** 2 / (n + 1)) / noise_std_rad**2
+
+
+def _chi2_at(
+    p: np.ndarray, ref: np.ndarray, em: np.ndarray, alphas: np.ndarray, noise_std_rad: float
+) -> np.ndarray:
+    """Correlated χ² of each problem's angles at points ``p`` (B, K, 2) -> (B, K); inf if NaN."""
+    b, k = p.shape[:2]
+    pred, _ = _predicted(p.reshape(b * k, 2), ref, np.repeat(em, k, axis=0))
+    r = wrap_pi(pred - np.repeat(alphas, k, axis=0))
+    c = angle_chi2(r, noise_std_rad).reshape(b, k)
+    return np.where(np.isfinite(c), c, np.inf)
+
+
+def _gls(
+    ref: np.ndarray, em: np.ndarray, alphas: np.ndarray, p0: np.ndarray, noise_std_rad: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Newton on the correlated χ² from ``p0`` (B, 2): points and their χ² (inf if none)."""
+    n = alphas.shape[1]
+    p = np.where(np.isfinite(p0), p0, 0.0)
+    pred, jac = _predicted(p, ref, em)
+    r = wrap_pi(pred - alphas)
+    cost = angle_chi2(r, noise_std_rad)
+    cost = np.where(np.isfinite(cost) & np.isfinite(p0).all(axis=1), cost, np.inf)
+    for _ in range(GLS_STEPS):
+        sj, sr = jac.sum(axis=1), r.sum(axis=1)
+        jtj = np.einsum("bmi,bmj->bij", jac, jac) - sj[:, :, None] * sj[:, None, :] / (n + 1)
+        jtr = np.einsum("bmi,bm->bi", jac, r) - sj * sr[:, None] / (n + 1)
+        det = jtj[:, 0, 0] * jtj[:, 1, 1] - jtj[:, 0, 1] ** 2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = -np.stack(
+                [
+                    (jtj[:, 1, 1] * jtr[:, 0] - jtj[:, 0, 1] * jtr[:, 1]) / det,
+                    (jtj[:, 0, 0] * jtr[:, 1] - jtj[:, 1, 0] * jtr[:, 0]) / det,
+                ],
+                axis=-1,
+            )
+        step[~(np.isfinite(step).all(axis=1) & np.isfinite(cost))] = 0.0
+        p_new = p + step
+        pred_n, jac_n = _predicted(p_new, ref, em)
+        r_n = wrap_pi(pred_n - alphas)
+        c_new = angle_chi2(r_n, noise_std_rad)
+        better = c_new < cost
+        p[better], cost[better], r[better], jac[better] = (
+            p_new[better],
+            c_new[better],
+            r_n[better],
+            jac_n[better],
+        )
+        if not (better & (np.hypot(step[:, 0], step[:, 1]) > 1e-9)).any():
+            break
+    return p, cost
+
+
+def disk_min_chi2(
+    reference_xy: np.ndarray,
+    emitter_xys: np.ndarray,
+    alphas_rad: np.ndarray,
+    start_xy: np.ndarray,
+    centre_xy: np.ndarray,
+    radius_m: float,
+    noise_std_rad: float,
+) -> np.ndarray:
+    """Smallest correlated χ² of each problem's angles over the disk ``|p - centre| <= radius``.
+
+    ``emitter_xys`` (B, m, 2), ``alphas_rad`` (B, m), ``start_xy`` (B, 2) a start for the interior
+    minimum (the least-squares fix; NaN allowed). The interior candidate is the Gauss-Newton
+    minimum from the start if it lies in the disk; the boundary minimum comes from
+    ``BOUNDARY_SAMPLES`` samples of the circle polished by golden-section search. Any error only
+    makes the result larger than the true minimum (it is the χ² at a point of the disk).
+    """
+    ref = np.asarray(reference_xy, dtype=float)
+    em = np.asarray(emitter_xys, dtype=float)
+    al = np.asarray(alphas_rad, dtype=float)
+    c = np.asarray(centre_xy, dtype=float)
+    p_in, c_in = _gls(ref, em, al, np.asarray(start_xy, dtype=float), noise_std_rad)
+    inside = np.hypot(*(p_in - c).T) <= radius_m
+    best = np.where(inside, c_in, np.inf)
+    if radius_m <= 0.0:
+        return np.minimum(
+            best,
+            _chi2_at(np.broadcast_to(c, (len(al), 1, 2)).copy(), ref, em, al, noise_std_rad)[:, 0],
+        )
+
+    def on_circle(theta: np.ndarray) -> np.ndarray:
+        return c + radius_m * np.stack([np.cos(theta), np.sin(theta)], axis=-1)
+
+    theta = np.linspace(0.0, TWO_PI, BOUNDARY_SAMPLES, endpoint=False)
+    grid = _chi2_at(
+        np.broadcast_to(on_circle(theta), (len(al), BOUNDARY_SAMPLES, 2)).copy(),
+        ref,
+        em,
+        al,
+        noise_std_rad,
+    )
+    i = np.argmin(grid, axis=1)
+    edge = grid[np.arange(len(al)), i]
+    dt = TWO_PI / BOUNDARY_SAMPLES
+    lo, hi = theta[i] - dt, theta[i] + dt
+    g = (math.sqrt(5.0) - 1.0) / 2.0
+    for _ in range(GOLDEN_STEPS):
+        ab = np.stack([hi - g * (hi - lo), lo + g * (hi - lo)], axis=-1)
+        f = _chi2_at(on_circle(ab), ref, em, al, noise_std_rad)
+        left = f[:, 0] < f[:, 1]
+        hi = np.where(left, ab[:, 1], hi)
+        lo = np.where(left, lo, ab[:, 0])
+        edge = np.minimum(edge, f.min(axis=1))
+    return np.minimum(best, edge)
