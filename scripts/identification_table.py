@@ -34,6 +34,8 @@ BEGIN, END = "<!-- identification-table:begin -->", "<!-- identification-table:e
 NOISE_DEG = (0.0, 0.1, 0.5, 1.0, 2.0)
 LATER_NOISE_DEG = (0.0, 0.5, 1.0, 2.0)
 METHODS = (("hierarchical", identify), ("all-angles", identify_by_consistency))
+#: Partly labelled results (counted as ambiguous) with a wrong label among those given.
+PARTLY_WRONG: Counter = Counter()
 
 
 def rows_for(
@@ -76,7 +78,7 @@ def rows_for(
                 # some tracks left unlabelled: the companion holds (``perceive`` raises Ambiguous)
                 counts[name]["ambiguous"] += 1
                 if any(truth[tr] != k for tr, k in res.labels):
-                    counts[name]["wrong labels in partial"] += 1
+                    PARTLY_WRONG[name] += 1
             elif res.status == "identified":
                 ok = all(truth[tr] == k for tr, k in res.labels)
                 counts[name]["correct" if ok else "wrong"] += 1
@@ -146,7 +148,7 @@ def main() -> None:
     args = ap.parse_args()
     table, elapsed = run(args.cases, args.noisy_cases, args.seed)
     print(table)
-    print(f"elapsed {elapsed:.1f} s")
+    print(f"elapsed {elapsed:.1f} s; wrong labels in partly labelled results: {dict(PARTLY_WRONG)}")
     if not args.no_write and DOC.exists():
         text = DOC.read_text()
         if BEGIN in text and END in text:

@@ -126,6 +126,7 @@ def identify_consistent(
 
     combos = [c for c in itertools.product(*per_track) if len(set(c)) == len(c)]
     survivors: list[Candidate] = []
+    n_near = 0  # survivors kept only for coming within the margin of the best
     if combos:
         pos = {k: formation.desired_xy(k) for k in pool}
         em = np.stack([np.stack([fy01, *(pos[k] for k in c)]) for c in combos])
@@ -136,7 +137,9 @@ def identify_consistent(
             stat = disk_min_chi2(ref, em, al, fix.xy, desired, deviation_m, noise_std_rad)
             ok = stat <= q_full
             if ok.any():  # the runner-up within the margin of the best makes it ambiguous
-                ok |= stat < stat.min() + MARGIN_CHI2
+                near = ~ok & (stat < stat.min() + MARGIN_CHI2)
+                n_near = int(near.sum())
+                ok |= near
         order = np.argsort(stat)
         for i in order:
             if ok[i]:
@@ -180,7 +183,12 @@ def identify_consistent(
         position_xy=None,
         used_tracks=tuple(tracks),
         candidates=tuple(survivors),
-        reason=f"{len(survivors)} labellings fit all angles",
+        reason=(
+            f"{len(survivors)} labellings fit all angles"
+            if not n_near
+            else f"{len(survivors) - n_near} labelling(s) fit all angles and {n_near} more come "
+            f"within χ² {MARGIN_CHI2:g} of the best (margin)"
+        ),
     )
 
 

@@ -12,12 +12,16 @@ Once one track is identified and the receiver located, the remaining tracks are 
 candidate whose predicted angle at the fix matches the measured one (ours; the paper only needs
 the position). Nothing is guessed: an unresolved track is reported with its candidates.
 
-Noise (``noise_std_rad``, per bearing): the intervals are widened by ``N_SIGMA`` times the std of
-one angle (``sigma*sqrt(2)``). The match of a remaining track is a z-test whose variance carries
-the fix's own error: the predicted angle at the two-angle fix depends on the noise of FY00, FY01
-and the identified track's bearings, the measured one on FY00's and the track's (see
-:func:`angle_z2`); a track is labelled only if exactly one candidate passes (``z^2 <= N_SIGMA^2``)
-and every other is worse by ``MARGIN_CHI2``. Noise-free, the match is the fixed 1e-7 rad tolerance.
+Noise (``noise_std_rad``, per bearing; ours, the paper gives no rule): the intervals are widened
+by ``N_SIGMA`` times the std of one angle (``sigma*sqrt(2)``). Matching a predicted angle at the
+two-angle fix is then unsafe (that fix can be tens of metres off at 1-2 deg where the receiver is
+near the circle through FY00, FY01 and FY0X), so the angles are tested together instead, with the
+all-angles method's exact test (``identification.disk_min_chi2``: the smallest correlated χ² over
+the deviation disk, at most chi2(n) at the truth): the level-1 emitter must explain ``alpha1`` too
+(else the next track is tried), and each remaining track is labelled with the candidate (of its
+widened intervals) that, with ``alpha1`` and the tracks labelled so far, passes the chi2
+``1 - SIGNIFICANCE`` quantile, provided every other candidate is worse by ``MARGIN_CHI2``
+(:func:`_label_by_chi2`). Noise-free, all of this is as before (1e-7 rad tolerances).
 """
 
 from __future__ import annotations

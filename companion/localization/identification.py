@@ -21,9 +21,11 @@ DEFAULT_DEVIATION_M = 20.0
 #: Decision rule under stated noise (both methods): a unique answer must beat the runner-up by
 #: this much χ² (a likelihood ratio of exp(2) ~ 7.4), otherwise the result is ambiguous.
 MARGIN_CHI2 = 4.0
-#: Boundary samples of the deviation circle and golden-section steps of :func:`disk_min_chi2`.
+#: Boundary samples of the deviation circle, then ``REFINE_LEVELS`` finer grids of
+#: ``REFINE_SAMPLES`` around the best one, and Gauss-Newton steps inside (:func:`disk_min_chi2`).
 BOUNDARY_SAMPLES = 128
-GOLDEN_STEPS = 10
+REFINE_SAMPLES = 17
+REFINE_LEVELS = 2
 GLS_STEPS = 8
 
 
@@ -240,7 +242,7 @@ def disk_min_chi2(
     ``emitter_xys`` (B, m, 2), ``alphas_rad`` (B, m), ``start_xy`` (B, 2) a start for the interior
     minimum (the least-squares fix; NaN allowed). The interior candidate is the Gauss-Newton
     minimum from the start if it lies in the disk; the boundary minimum comes from
-    ``BOUNDARY_SAMPLES`` samples of the circle polished by golden-section search. Any error only
+    ``BOUNDARY_SAMPLES`` samples of the circle refined twice by finer local grids. Any error only
     makes the result larger than the true minimum (it is the χ² at a point of the disk).
     """
     ref = np.asarray(reference_xy, dtype=float)
@@ -269,14 +271,11 @@ def disk_min_chi2(
     )
     i = np.argmin(grid, axis=1)
     edge = grid[np.arange(len(al)), i]
-    dt = TWO_PI / BOUNDARY_SAMPLES
-    lo, hi = theta[i] - dt, theta[i] + dt
-    g = (math.sqrt(5.0) - 1.0) / 2.0
-    for _ in range(GOLDEN_STEPS):
-        ab = np.stack([hi - g * (hi - lo), lo + g * (hi - lo)], axis=-1)
-        f = _chi2_at(on_circle(ab), ref, em, al, noise_std_rad)
-        left = f[:, 0] < f[:, 1]
-        hi = np.where(left, ab[:, 1], hi)
-        lo = np.where(left, lo, ab[:, 0])
-        edge = np.minimum(edge, f.min(axis=1))
+    centre_t, half = theta[i], TWO_PI / BOUNDARY_SAMPLES
+    for _ in range(REFINE_LEVELS):  # a finer grid around the best sample, twice
+        local = centre_t[:, None] + np.linspace(-half, half, REFINE_SAMPLES)[None]
+        f = _chi2_at(on_circle(local), ref, em, al, noise_std_rad)
+        j = np.argmin(f, axis=1)
+        edge = np.minimum(edge, f[np.arange(len(al)), j])
+        centre_t, half = local[np.arange(len(al)), j], 2.0 * half / (REFINE_SAMPLES - 1)
     return np.minimum(best, edge)
