@@ -50,7 +50,8 @@ from protocol.geometry import PAPER_FORMATION, Formation
 
 ROUNDING_STD_RAD = 1e-9
 N_SIGMA = 4.0
-DEFAULT_SIGNIFICANCE = 1e-4
+#: Probability with which a test may reject the true labelling (1e-4 before noise was handled).
+DEFAULT_SIGNIFICANCE = 1e-6
 
 
 def _plausible(

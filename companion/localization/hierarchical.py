@@ -55,11 +55,13 @@ from companion.localization.locate import linear_start
 from companion.localization.trilateration import trilaterate
 from protocol.geometry import PAPER_FORMATION, Formation, bearing_angle, polar_to_xy, wrap_pi
 
-#: Interval tolerance for rounding, and the number of noise sigmas the intervals are widened by.
+#: With stated noise: the probability with which each test may reject the true emitter (the
+#: interval lookup and the χ² tests alike; see docs/localization.md for the choice).
+SIGNIFICANCE = 1e-6
+#: Interval tolerance for rounding, and the number of angle-noise sigmas the intervals are widened
+#: by: the two-sided normal 1 - SIGNIFICANCE quantile (4.89; it was 4, i.e. 6.3e-5).
 ROUNDING_TOL_RAD = 1e-9
-N_SIGMA = 4.0
-#: With stated noise: the χ² tests' false-rejection probability (of the true emitter).
-SIGNIFICANCE = 1e-4
+N_SIGMA = math.sqrt(float(chi2.ppf(1.0 - SIGNIFICANCE, 1)))
 
 _INTERVAL_CACHE: dict[tuple[Formation, float], DeviationIntervals] = {}
 

@@ -124,16 +124,17 @@ def test_disk_min_chi2_bounds_the_truth_and_a_grid() -> None:
 def _near_tie() -> tuple[float, dict[int, float], float]:
     """FY07 at its place sees FY03 (10°, one Table 8 interval) and a track at 304°, at the edge
     of the FY08/FY09 overlap band [299.48°, 304.12°]. With FY03 labelled, FY09 and FY08 explain
-    the three angles almost equally (disk χ² 0.00223 and 0.00233 rad² / sigma^2). The stated noise
-    puts the better one just below the chi2(3) 1 - 1e-4 quantile and the other just above it,
-    inside the margin."""
+    the three angles almost equally (disk χ² times sigma^2: 0.00223 and 0.00233 rad^2). The
+    stated noise (0.49°) puts the better one just below the chi2(3) 1 - SIGNIFICANCE quantile and
+    the other just above it, inside the margin."""
     p = F.desired_xy(7)
     a1 = float(bearing_angle(p, F.desired_xy(0), F.desired_xy(1)))
     a3 = float(bearing_angle(p, F.desired_xy(0), F.desired_xy(3)))
     a_tie = math.radians(304.0)
     obs = hierarchical.observation_from_alphas(F, 7, a1, {0: a3, 1: a_tie})
     unit = hierarchical.track_chi2(F, obs, (a3, a_tie), ((3, 9), (3, 8)), 20.0, 1.0)
-    q = chi2.ppf(1.0 - 1e-4, 3)
+    q = chi2.ppf(1.0 - hierarchical.SIGNIFICANCE, 3)
+    assert consistency.DEFAULT_SIGNIFICANCE == hierarchical.SIGNIFICANCE
     sigma = math.sqrt(unit.sum() / (2.0 * q))  # the two χ² straddle q, closer than the margin
     t9, t8 = unit / sigma**2
     assert t9 <= q < t8 < t9 + hierarchical.MARGIN_CHI2
