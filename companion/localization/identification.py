@@ -1,4 +1,6 @@
-"""Result types and input handling shared by the two emitter-identification methods."""
+"""Result types, input handling and the noise model shared by the two emitter-identification
+methods (:func:`angle_chi2`, :func:`disk_min_chi2`: see docs/localization.md, "Identification
+under bearing noise")."""
 
 from __future__ import annotations
 
@@ -252,7 +254,9 @@ def disk_min_chi2(
     p_in, c_in = _gls(ref, em, al, np.asarray(start_xy, dtype=float), noise_std_rad)
     inside = np.hypot(*(p_in - c).T) <= radius_m
     best = np.where(inside, c_in, np.inf)
-    if radius_m <= 0.0:
+    if not radius_m >= 0.0:  # a negative (or NaN) deviation: no point qualifies
+        return np.full(len(al), np.inf)
+    if radius_m == 0.0:
         return np.minimum(
             best,
             _chi2_at(np.broadcast_to(c, (len(al), 1, 2)).copy(), ref, em, al, noise_std_rad)[:, 0],
