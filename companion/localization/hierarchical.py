@@ -194,7 +194,8 @@ def identify_hierarchical(
         if sigma > 0.0:
             stat_x = track_chi2(formation, obs, (a,), ((x,),), deviation_m, noise_std_rad)[0]
             if stat_x > chi2.ppf(1.0 - SIGNIFICANCE, 2):
-                continue  # no point within the deviation explains alpha1 with FY0X
+                cands[t] = ()  # no point within the deviation explains alpha1 with FY0X
+                continue
         labels = [(t, x)]
         unresolved = []
         p = np.array(xy)
@@ -241,7 +242,8 @@ def identify_hierarchical(
             position_xy=None,
             used_tracks=(),
             candidates=(),
-            reason=f"tracks {empty} fit no interval for a {deviation_m} m deviation",
+            reason=f"tracks {empty} fit no interval for a {deviation_m} m deviation"
+            + (" (or none that also explains alpha1)" if sigma > 0.0 else ""),
             unresolved=tuple((t, c) for t, c in cands.items()),
         )
     # Ambiguous: list every distinct labelling of the examined tracks, fixed with the first one.

@@ -177,3 +177,22 @@ def test_near_tie_is_ambiguous(module, monkeypatch: pytest.MonkeyPatch) -> None:
         res = hierarchical.identify_from_alphas(7, a1, alphas, noise_std_rad=sigma)
     assert res.status == "identified" and dict(res.labels) == {0: 3, 1: 9}
     assert not res.unresolved
+
+
+@pytest.mark.parametrize("method", sorted(METHODS))
+def test_single_interval_that_contradicts_alpha1_is_none_fits(method: str) -> None:
+    """FY03 at 10° fits one Table 8 interval for FY07, but alpha1 is 20° off anything a point
+    within 20 m could see: no identification, and not an "ambiguous" with a single candidate
+    that the companion's announcement check would then accept."""
+    p = F.desired_xy(7)
+    a1 = float(bearing_angle(p, F.desired_xy(0), F.desired_xy(1))) + math.radians(20.0)
+    a3 = float(bearing_angle(p, F.desired_xy(0), F.desired_xy(3)))
+    sigma = math.radians(0.5)
+    b0 = 1.0
+    res = METHODS[method](7, b0, b0 + a1, {4: b0 + a3}, noise_std_rad=sigma)
+    assert res.status == "inconsistent" and not res.labels and not res.candidates, res
+    with pytest.raises(Ambiguous):
+        identify_tracks(
+            {0: b0, 1: b0 + a1}, {4: b0 + a3}, (0, 1), F, 7, method=method,
+            noise_std_rad=sigma, hidden=True,
+        )  # fmt: skip
