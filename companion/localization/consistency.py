@@ -16,6 +16,16 @@ already be plausible, or be degenerate), so the search stays small for any numbe
 
 Any formation: only desired places are used (no circle table), so this is the identifier for
 grids, lattices and V formations as well as circles (``docs/localization.md``).
+
+With stated noise (``noise_std_rad > 0``, per bearing) the two tests above are replaced by one
+test (``identification.disk_min_chi2``): a labelling is plausible if some point within
+``deviation_m`` of the desired place explains its ``n = m + 1`` angles, i.e. the smallest
+correlated χ² (``identification.angle_chi2``: the angles share FY00's bearing noise) over that
+disk is at most the chi2(n) ``1 - significance`` quantile. At the true position that χ² is exactly
+chi2(n)-distributed (Gaussian bearings, no linearisation) and the disk minimum is no larger, so
+the true labelling is rejected with probability at most ``significance`` whatever the geometry.
+A unique survivor must also beat the runner-up by ``MARGIN_CHI2``, otherwise the result is
+ambiguous with both. Noise-free, the tests above are unchanged.
 """
 
 from __future__ import annotations
@@ -28,20 +38,23 @@ from scipy.stats import chi2
 
 from companion.localization.identification import (
     DEFAULT_DEVIATION_M,
+    MARGIN_CHI2,
     AngleObservation,
     Candidate,
     Identification,
     alpha_noise_std,
+    disk_min_chi2,
     observation_from_alphas,
     observation_from_bearings,
     shared_labels,
 )
-from companion.localization.locate import BatchFix, solve_batch
+from companion.localization.locate import BatchFix, linear_start, solve_batch
 from protocol.geometry import PAPER_FORMATION, Formation
 
 ROUNDING_STD_RAD = 1e-9
 N_SIGMA = 4.0
-DEFAULT_SIGNIFICANCE = 1e-4
+#: Probability with which a test may reject the true labelling (1e-4 before noise was handled).
+DEFAULT_SIGNIFICANCE = 1e-6
 
 
 def _plausible(
@@ -92,18 +105,28 @@ def identify_consistent(
     pool = [k for k in formation.non_reference_ids if k != y]
     tracks = [t for t, _ in obs.unknown]
     alphas = np.array([a for _, a in obs.unknown])
+    noisy = sigma > ROUNDING_STD_RAD
+    # With stated noise: the chi2(m + 1) quantile, and a prune no labelling within the margin of
+    # a survivor can fail (a sub-vector's χ² never exceeds the full one's).
+    q_full = float(chi2.ppf(1.0 - significance, len(alphas) + 1))
 
     # Per-track pruning with the exact two-angle fix.
     em1 = np.stack([np.stack([fy01, formation.desired_xy(k)]) for k in pool])
     n_pool = len(pool)
     em = np.tile(em1, (len(alphas), 1, 1))
     al = np.stack([np.full(n_pool * len(alphas), obs.alpha1_rad), np.repeat(alphas, n_pool)], -1)
-    fix = solve_batch(ref, em, al)
-    ok, _, _ = _plausible(fix, desired, deviation_m, sigma, significance)
+    if noisy:  # the linear start is the exact two-angle fix: the interior χ² minimum
+        start_xy, degenerate = linear_start(ref, em, al)
+        stat = disk_min_chi2(ref, em, al, start_xy, desired, deviation_m, noise_std_rad)
+        ok = stat <= q_full + MARGIN_CHI2
+    else:
+        fix = solve_batch(ref, em, al)
+        ok, _, _ = _plausible(fix, desired, deviation_m, sigma, significance)
+        degenerate = fix.degenerate
     # A two-angle fix that is degenerate (the receiver concyclic or collinear with FY00, FY01
     # and that candidate: common on grids and lattices) cannot rule the candidate out; the
     # all-angles fix below decides.
-    ok |= fix.degenerate
+    ok |= degenerate
     per_track = [
         [k for k, keep in zip(pool, ok[i * n_pool : (i + 1) * n_pool], strict=True) if keep]
         for i in range(len(alphas))
@@ -111,12 +134,20 @@ def identify_consistent(
 
     combos = [c for c in itertools.product(*per_track) if len(set(c)) == len(c)]
     survivors: list[Candidate] = []
+    n_near = 0  # survivors kept only for coming within the margin of the best
     if combos:
         pos = {k: formation.desired_xy(k) for k in pool}
         em = np.stack([np.stack([fy01, *(pos[k] for k in c)]) for c in combos])
         al = np.tile(np.concatenate([[obs.alpha1_rad], alphas]), (len(combos), 1))
         fix = solve_batch(ref, em, al)
         ok, stat, dist = _plausible(fix, desired, deviation_m, sigma, significance)
+        if noisy:
+            stat = disk_min_chi2(ref, em, al, fix.xy, desired, deviation_m, noise_std_rad)
+            ok = stat <= q_full
+            if ok.any():  # the runner-up within the margin of the best makes it ambiguous
+                near = ~ok & (stat < stat.min() + MARGIN_CHI2)
+                n_near = int(near.sum())
+                ok |= near
         order = np.argsort(stat)
         for i in order:
             if ok[i]:
@@ -160,7 +191,12 @@ def identify_consistent(
         position_xy=None,
         used_tracks=tuple(tracks),
         candidates=tuple(survivors),
-        reason=f"{len(survivors)} labellings fit all angles",
+        reason=(
+            f"{len(survivors)} labellings fit all angles"
+            if not n_near
+            else f"{len(survivors) - n_near} labelling(s) fit all angles and {n_near} more come "
+            f"within χ² {MARGIN_CHI2:g} of the best (margin)"
+        ),
     )
 
 

@@ -11,6 +11,17 @@
 Once one track is identified and the receiver located, the remaining tracks are labelled by the
 candidate whose predicted angle at the fix matches the measured one (ours; the paper only needs
 the position). Nothing is guessed: an unresolved track is reported with its candidates.
+
+Noise (``noise_std_rad``, per bearing; ours, the paper gives no rule): the intervals are widened
+by ``N_SIGMA`` times the std of one angle (``sigma*sqrt(2)``). Matching a predicted angle at the
+two-angle fix is then unsafe (that fix can be tens of metres off at 1-2 deg where the receiver is
+near the circle through FY00, FY01 and FY0X), so the angles are tested together instead, with the
+all-angles method's exact test (``identification.disk_min_chi2``: the smallest correlated χ² over
+the deviation disk, at most chi2(n) at the truth): the level-1 emitter must explain ``alpha1`` too
+(else the next track is tried), and each remaining track is labelled with the candidate (of its
+widened intervals) that, with ``alpha1`` and the tracks labelled so far, passes the chi2
+``1 - SIGNIFICANCE`` quantile, provided every other candidate is worse by ``MARGIN_CHI2``
+(:func:`_label_by_chi2`). Noise-free, all of this is as before (1e-7 rad tolerances).
 """
 
 from __future__ import annotations
@@ -20,6 +31,7 @@ import math
 from collections.abc import Mapping
 
 import numpy as np
+from scipy.stats import chi2
 
 from companion.localization.angle_table import (
     DeviationIntervals,
@@ -30,20 +42,27 @@ from companion.localization.angle_table import (
 from companion.localization.errors import DegenerateGeometry
 from companion.localization.identification import (
     DEFAULT_DEVIATION_M,
+    MARGIN_CHI2,
     AngleObservation,
     Candidate,
     Identification,
     alpha_noise_std,
+    disk_min_chi2,
     observation_from_alphas,
     observation_from_bearings,
     shared_labels,
 )
+from companion.localization.locate import linear_start
 from companion.localization.trilateration import trilaterate
 from protocol.geometry import PAPER_FORMATION, Formation, bearing_angle, polar_to_xy, wrap_pi
 
-#: Interval tolerance for rounding, and the number of noise sigmas the intervals are widened by.
+#: With stated noise: the probability with which each test may reject the true emitter (the
+#: interval lookup and the χ² tests alike; see docs/localization.md for the choice).
+SIGNIFICANCE = 1e-6
+#: Interval tolerance for rounding, and the number of angle-noise sigmas the intervals are widened
+#: by: the two-sided normal 1 - SIGNIFICANCE quantile (4.89; it was 4, i.e. 6.3e-5).
 ROUNDING_TOL_RAD = 1e-9
-N_SIGMA = 4.0
+N_SIGMA = math.sqrt(float(chi2.ppf(1.0 - SIGNIFICANCE, 1)))
 
 _INTERVAL_CACHE: dict[tuple[Formation, float], DeviationIntervals] = {}
 
@@ -81,6 +100,74 @@ def _fix(
     return float(xy[0]), float(xy[1])
 
 
+def track_chi2(
+    formation: Formation,
+    obs: AngleObservation,
+    alphas_rad: tuple[float, ...],
+    emitters: tuple[tuple[int, ...], ...],
+    deviation_m: float,
+    noise_std_rad: float,
+) -> np.ndarray:
+    """Disk χ² (``disk_min_chi2``) of ``alpha1`` plus ``alphas_rad`` read as the emitters of each
+    row of ``emitters``: how well the best point within ``deviation_m`` explains them."""
+    ref = formation.desired_xy(0)
+    em = np.stack([np.stack([formation.desired_xy(k) for k in (1, *row)]) for row in emitters])
+    al = np.tile(np.array([obs.alpha1_rad, *alphas_rad]), (len(emitters), 1))
+    start = linear_start(ref, em, al)[0]
+    centre = formation.desired_xy(obs.receiver)
+    return disk_min_chi2(ref, em, al, start, centre, deviation_m, noise_std_rad)
+
+
+def _label_by_chi2(
+    formation: Formation,
+    obs: AngleObservation,
+    intervals: DeviationIntervals,
+    cands: dict[int, tuple[int, ...]],
+    first: tuple[int, float, int],
+    tol: float,
+    deviation_m: float,
+    noise_std_rad: float,
+) -> tuple[list[tuple[int, int]], list[tuple[int, tuple[int, ...]]]]:
+    """With stated noise: label the tracks other than ``first`` (track, alpha, emitter).
+
+    A track's candidates are the emitters whose widened Table 8 interval holds its angle; each is
+    tested with ``track_chi2`` on ``alpha1``, the labelled tracks' angles and its own, against the
+    chi2 ``1 - SIGNIFICANCE`` quantile. Exactly one passing, and every other worse by
+    ``MARGIN_CHI2``, labels the track, which then joins the angles the remaining ones are tested
+    with; passes repeat until none is settled. Returns ``(labels, unresolved)``.
+    """
+    known = [first]
+    todo = [(t2, a2) for t2, a2 in obs.unknown if t2 != first[0]]
+    fits_of: dict[int, tuple[int, ...]] = {}
+    progress = True
+    while todo and progress:
+        progress = False
+        for t2, a2 in list(todo):
+            used = {k for _, _, k in known}
+            found = cands.get(t2) or candidate_emitters(formation, intervals, obs.receiver, a2, tol)
+            pool = tuple(k for k in found if k not in used)
+            angles = (*(ak for _, ak, _ in known), a2)
+            rows = tuple((*(k for _, _, k in known), k2) for k2 in pool)
+            stat = (
+                track_chi2(formation, obs, angles, rows, deviation_m, noise_std_rad)
+                if pool
+                else np.zeros(0)
+            )
+            q = chi2.ppf(1.0 - SIGNIFICANCE, len(angles) + 1)
+            best = float(stat.min()) if pool else math.inf
+            fits = tuple(
+                k
+                for k, c in sorted(zip(pool, stat, strict=True), key=lambda kc: kc[1])
+                if best <= q and (c <= q or c < best + MARGIN_CHI2)
+            )
+            fits_of[t2] = fits or pool
+            if len(fits) == 1:
+                known.append((t2, a2, fits[0]))
+                todo.remove((t2, a2))
+                progress = True
+    return [(t2, k) for t2, _, k in known], [(t2, fits_of[t2]) for t2, _ in todo]
+
+
 def identify_hierarchical(
     obs: AngleObservation,
     formation: Formation = PAPER_FORMATION,
@@ -108,11 +195,20 @@ def identify_hierarchical(
         xy = _fix(formation, obs, a, x)
         if xy is None:
             continue
+        if sigma > 0.0:
+            stat_x = track_chi2(formation, obs, (a,), ((x,),), deviation_m, noise_std_rad)[0]
+            if stat_x > chi2.ppf(1.0 - SIGNIFICANCE, 2):
+                cands[t] = ()  # no point within the deviation explains alpha1 with FY0X
+                continue
         labels = [(t, x)]
         unresolved = []
         p = np.array(xy)
         label_tol = 1e-7 + 2.0 * N_SIGMA * sigma
-        for t2, a2 in obs.unknown:
+        if sigma > 0.0:
+            labels, unresolved = _label_by_chi2(
+                formation, obs, intervals, cands, (t, a, x), tol, deviation_m, noise_std_rad
+            )
+        for t2, a2 in () if sigma > 0.0 else obs.unknown:
             if t2 == t:
                 continue
             pool = cands.get(t2) or candidate_emitters(formation, intervals, y, a2, tol)
@@ -150,7 +246,8 @@ def identify_hierarchical(
             position_xy=None,
             used_tracks=(),
             candidates=(),
-            reason=f"tracks {empty} fit no interval for a {deviation_m} m deviation",
+            reason=f"tracks {empty} fit no interval for a {deviation_m} m deviation"
+            + (" (or none that also explains alpha1)" if sigma > 0.0 else ""),
             unresolved=tuple((t, c) for t, c in cands.items()),
         )
     # Ambiguous: list every distinct labelling of the examined tracks, fixed with the first one.
