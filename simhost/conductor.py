@@ -375,14 +375,20 @@ class Conductor:
             self._cond.notify_all()
         self.events.log("companion_up" if up else "companion_down", uav=k)
 
-    def wait_companions(self, ids: Iterable[int], timeout_s: float) -> list[int]:
-        """Wait until every companion in ``ids`` is alive; returns those still missing."""
+    def wait_companions(
+        self,
+        ids: Iterable[int],
+        timeout_s: float,
+        give_up: Callable[[], bool] | None = None,
+    ) -> list[int]:
+        """Wait until every companion in ``ids`` is alive; returns those still missing (at the
+        timeout, or as soon as ``give_up()`` says none of them can still come up)."""
         want = set(ids)
         deadline = self._clock() + timeout_s
         with self._cond:
             while not want <= self.alive:
                 left = deadline - self._clock()
-                if left <= 0:
+                if left <= 0 or (give_up is not None and give_up()):
                     break
                 self._cond.wait(min(left, 0.1))
             return sorted(want - self.alive)

@@ -135,6 +135,18 @@ class CompanionLauncher:
         """SIGCONT companion ``k``."""
         return self._signal(k, signal.SIGCONT, "companion_resumed")
 
+    def exit_codes(self, ids: Iterable[int]) -> dict[int, int] | None:
+        """``{uav: exit code}`` when the latest companion of every drone in ``ids`` has been
+        started and has exited (none of them can still come up); None otherwise."""
+        codes: dict[int, int] = {}
+        for k in ids:
+            proc = self.by_uav.get(k)
+            code = proc.poll() if proc is not None else None
+            if code is None:
+                return None
+            codes[k] = code
+        return codes
+
     def exited(self) -> list[list[str]]:
         """Command lines of the children that have exited."""
         return [list(p.args) for p in self.children if p.poll() is not None]  # type: ignore[arg-type]

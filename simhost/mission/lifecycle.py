@@ -349,7 +349,19 @@ class Mission:
             self.say(
                 f"waiting for {n} companions on {self.zenoh_endpoint} (run {cfg.network.run!r}) ..."
             )
-        missing = conductor.wait_companions(range(n), timeout_s)
+        companions = self.companions
+        spawned = cfg.companions.spawn
+
+        def all_exited() -> bool:
+            return spawned and companions.exit_codes(range(n)) is not None
+
+        missing = conductor.wait_companions(range(n), timeout_s, give_up=all_exited)
+        codes = companions.exit_codes(missing) if spawned and missing else None
+        if codes is not None:
+            raise MissionError(
+                f"companions {missing} exited before they were alive (exit codes "
+                f"{sorted(set(codes.values()))}; see {self.out}/companion-K.log)"
+            )
         if missing:
             raise MissionError(
                 f"companions {missing} not alive after {timeout_s} s (exited children: "

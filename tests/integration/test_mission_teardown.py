@@ -84,8 +84,10 @@ def test_setup_failing_half_way_closes_what_was_opened(tmp_path: Path) -> None:
 
 def test_companions_that_never_come_up_end_the_mission_cleanly(tmp_path: Path) -> None:
     zenoh_port, base = free_port(), free_base_port(N)
-    cfg = _config(tmp_path, zenoh_port, base, extra_args=("--no-such-flag",), timeout_s=10.0)
-    with pytest.raises(MissionError, match=r"not alive after 10\.0 s"):
+    # the mission gives up as soon as every companion has exited (argparse: exit code 2), long
+    # before this timeout, which only bounds a very loaded machine
+    cfg = _config(tmp_path, zenoh_port, base, extra_args=("--no-such-flag",), timeout_s=120.0)
+    with pytest.raises(MissionError, match=r"exited before they were alive \(exit codes \[2\]"):
         Mission(cfg).run()
     events = _events(tmp_path)
     pids = [e["pid"] for e in events if e["event"] == "companion_spawned"]
