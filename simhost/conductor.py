@@ -23,7 +23,8 @@ Hook points (fault injection, later extensions): :meth:`Conductor.add_announce_f
 round is announced (outside its wall time) and after its result is made.
 
 The pure pieces (:func:`receivers_of`, :func:`round_plans`, :func:`held_receivers`,
-:func:`score_identification`) are separate so they can be tested without sockets. Receivers the
+:func:`score_identification`, :class:`RoundResult`) live in :mod:`simhost.rounds` (re-exported
+here) so they can be tested without sockets. Receivers the
 planner holds for a degenerate emitter set (``protocol.conditioning``) are announced as neither
 emitters nor receivers: they idle, as planned.
 """
@@ -34,8 +35,7 @@ import contextlib
 import math
 import threading
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterable, Mapping
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
@@ -49,7 +49,16 @@ from protocol.ids import GCS_COMPID, GCS_SYSID, sysid_of
 from protocol.messages import CompanionStatus, RoundAnnouncement, decode, encode
 from simhost.events import EventLog
 from simhost.report import max_distance_m
-from simhost.sensor import RoundTracks
+from simhost.rounds import (  # noqa: F401  (re-exported: the conductor's API)
+    RoundPlan,
+    RoundResult,
+    held_receivers,
+    identification_labels,
+    receivers_of,
+    round_plans,
+    run_parallel,
+    score_identification,
+)
 from simhost.sensor_service import PutFn, SensorService
 
 if TYPE_CHECKING:
@@ -81,148 +90,6 @@ class ConductedVehicle(Protocol):
     def altitude_m(self) -> float: ...
 
     def wait_for_target(self, target_ned: tuple[float, float, float], timeout_s: float) -> bool: ...
-
-
-# ---- pure helpers ------------------------------------------------------------------------------
-
-
-def receivers_of(emitters: Iterable[int], n_drones: int) -> tuple[int, ...]:
-    """Every drone that does not emit (FY00 and FY01 always emit)."""
-    em = set(emitters)
-    return tuple(k for k in range(n_drones) if k not in em)
-
-
-@dataclass(frozen=True)
-class RoundPlan:
-    """One round to execute: emitters (with 0 and 1), receivers, step index, prediction.
-
-    ``held``: drones that neither emit nor receive because the round's emitter set cannot fix
-    them (the planner's :meth:`~simhost.planner.encoding.GeneTable.held_rows`); they are not
-    announced as receivers, get no observation and stay idle, exactly as the plan holds them."""
-
-    round: int
-    emitters: tuple[int, ...]
-    receivers: tuple[int, ...]
-    k_outer: int
-    predicted_xy: np.ndarray | None = None
-    held: tuple[int, ...] = ()
-
-
-def held_receivers(emitters: Sequence[int], formation: Formation) -> tuple[int, ...]:
-    """Drones the planner holds in a round of ``emitters`` (a degenerate fix, at most two
-    emitters besides FY00 and FY01); () for emitter sets the gene table does not know."""
-    from simhost.planner.encoding import gene_table
-
-    table = gene_table(formation)
-    try:
-        code = table.code_of(tuple(emitters))
-    except ValueError:
-        return ()
-    return tuple(int(k) for k in np.nonzero(table.held_rows([code])[0])[0])
-
-
-def round_plans(
-    schedule: Sequence[Sequence[int]],
-    n_drones: int,
-    predicted_xy: Sequence[np.ndarray] | None = None,
-    formation: Formation | None = None,
-) -> list[RoundPlan]:
-    """Turn a schedule (the emitters of each round) into round plans.
-
-    ``schedule[r]`` lists round r's emitters; FY00 and FY01 are added when missing. ``predicted_xy``
-    (optional) holds the planner's positions after each round, shape (n_drones, 2) each. With
-    ``formation`` the receivers the planner holds for a degenerate fix are left out
-    (:func:`held_receivers`, ``RoundPlan.held``), so the live round is the planned one.
-    """
-    if predicted_xy is not None and len(predicted_xy) != len(schedule):
-        raise ValueError(f"prediction has {len(predicted_xy)} rounds, the schedule {len(schedule)}")
-    if formation is not None and formation.n_drones != n_drones:
-        raise ValueError(f"formation has {formation.n_drones} drones, not {n_drones}")
-    plans = []
-    for r, picks in enumerate(schedule):
-        em = tuple(sorted({0, 1, *(int(e) for e in picks)}))
-        if any(not 0 <= e < n_drones for e in em):
-            raise ValueError(f"round {r}: emitters {em} outside 0..{n_drones - 1}")
-        pred = None if predicted_xy is None else np.asarray(predicted_xy[r], dtype=float)
-        held = () if formation is None else held_receivers(em, formation)
-        recv = tuple(k for k in receivers_of(em, n_drones) if k not in held)
-        plans.append(RoundPlan(r, em, recv, r, pred, held))
-    return plans
-
-
-def identification_labels(ident: Mapping[str, Any] | None) -> dict[int, int]:
-    """Track -> emitter labels a companion reported (``identification["labels"]`` or the dict
-    itself when its keys are track numbers); unknown shapes give an empty dict."""
-    if not ident:
-        return {}
-    raw = ident.get("labels", ident.get("tracks", ident))
-    out: dict[int, int] = {}
-    if isinstance(raw, Mapping):
-        for t, e in raw.items():
-            if str(t).isdigit() and isinstance(e, int) and not isinstance(e, bool):
-                out[int(t)] = e
-    return out
-
-
-def score_identification(
-    ident: Mapping[str, Any] | None, tracks: RoundTracks, hidden: Iterable[int]
-) -> tuple[int, int]:
-    """(labels made for hidden emitters, how many right) against the sensor's track truth."""
-    hidden_set = set(hidden)
-    made = right = 0
-    for track, emitter in identification_labels(ident).items():
-        if not 0 <= track < len(tracks.emitters_by_track):
-            made += 1
-            continue
-        truth = tracks.emitters_by_track[track]
-        if truth not in hidden_set:
-            continue
-        made += 1
-        right += int(truth == emitter)
-    return made, right
-
-
-def run_parallel(
-    fn: Callable[[int, Any], None], items: Sequence[tuple[int, Any]], max_workers: int
-) -> None:
-    """``fn(k, item)`` for every ``(k, item)`` on up to ``max_workers`` threads; waits for all,
-    then raises the exception of the first failed ``k`` in ``items`` order (if any)."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    if not items:
-        return
-    with ThreadPoolExecutor(min(max_workers, len(items)), thread_name_prefix="prepare") as pool:
-        futures = [pool.submit(fn, k, item) for k, item in items]
-    for fut in futures:
-        exc = fut.exception()
-        if exc is not None:
-            raise exc
-
-
-# ---- the live conductor ------------------------------------------------------------------------
-
-
-@dataclass
-class RoundResult:
-    round: int
-    emitters: tuple[int, ...]
-    receivers: tuple[int, ...]
-    reports: dict[int, CompanionStatus]
-    late: list[int]
-    live_xy: np.ndarray
-    wall_s: float
-    max_live_vs_planned_m: float | None
-    max_error_m: float
-    published: list[int] = field(default_factory=list)
-    absent: list[int] = field(default_factory=list)  # not alive at the start, no report
-    resends: int = 0
-    # silent missions (simhost.silent): drones without a report of the slot, drones that ended
-    # the slot neither where it began nor at their reported target, the positions at its start
-    missed: list[int] = field(default_factory=list)
-    half_moved: list[int] = field(default_factory=list)
-    start_xy: np.ndarray | None = None
-    held: list[int] = field(default_factory=list)  # idle: the emitter set cannot fix them
-    live_alt_m: np.ndarray | None = None  # every vehicle's altitude above its start at the end
 
 
 RoundStartHook = Callable[[RoundPlan], None]
