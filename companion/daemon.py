@@ -806,7 +806,11 @@ class _DaemonRoundIO:
             self._seq += 1
             seq = self._seq
             req = ProbeRequest(receiver=cfg.uav, round=self._ann.round, seq=seq, target_ned=sent)
-            timeout_s = cfg.probe_timeout_s
+            # a probe is a flight (kinematic dynamics): its query waits for the hop too
+            pos = c.fc.position_local() if m == 0 else ((cand[m - 1, 0], cand[m - 1, 1]), down)
+            here = None if pos is None else (float(pos[0][0]), float(pos[0][1]))
+            hop_m = math.dist(here, local) if here is not None else cfg.max_offset_m
+            timeout_s = cfg.probe_timeout_s + cfg.move_model.move_s(hop_m)
             if self._budget is not None:  # a silent slot: no probe may outlast the deadline
                 timeout_s = self._budget.probe_timeout_s(timeout_s, local)
             try:

@@ -229,6 +229,9 @@ class Mission:
             self.cfg.sensor.model(),
             on_event=self.events,
             onboard=self.cfg.timing.slotted,
+            # a probe is a flight under kinematic dynamics: the companion's query timeout (its
+            # move model's flight time + --probe-timeout-s) bounds the wait, not this one
+            probe_timeout_s=2.0 if self.cfg.fleet.dynamics == "instant" else 60.0,
         )
         self._stack.callback(self.sensor.close)
         self.sensor.start()
