@@ -97,7 +97,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--router", metavar="ENDPOINT", help="use an external router instead")
     p.add_argument("--altitude-m", type=float, default=10.0)
-    p.add_argument("--round-timeout-s", type=float, default=10.0)
+    p.add_argument(
+        "--round-timeout-s",
+        type=float,
+        help="wait this long for a round's reports [10 s; 600 s for probe with kinematic "
+        "dynamics, whose 250 probes a receiver-round are flights: 146-166 s measured]",
+    )
     p.add_argument(
         "--companion-timeout-s",
         type=float,
@@ -202,7 +207,7 @@ def _config(args: argparse.Namespace, formation: Formation, start: str) -> Missi
             dynamics=args.dynamics, altitude_m=args.altitude_m, autopilot=args.autopilot
         ),
         conductor=ConductorConfig(
-            round_timeout_s=args.round_timeout_s, resend_after_s=args.resend_after_s
+            round_timeout_s=_round_timeout_s(args), resend_after_s=args.resend_after_s
         ),
         timing=TimingConfig(mode=args.timing, slot_s=args.slot_s, guard_s=args.guard_s),
         faults=FaultsConfig(faults=faults.from_args(args), seed=args.seed),
@@ -267,3 +272,9 @@ def run(args: argparse.Namespace) -> int:
     if s.get("altitude_ok") is False:
         print(f"emcon-simhost mission: {s['altitude_problem']}", file=sys.stderr)
     return 0 if report_passed(rep) else 3
+
+
+def _round_timeout_s(args: argparse.Namespace) -> float:
+    if args.round_timeout_s is not None:
+        return float(args.round_timeout_s)
+    return 600.0 if (args.explore == "probe" and args.dynamics == "kinematic") else 10.0
