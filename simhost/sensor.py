@@ -36,6 +36,8 @@ KNOWN_EMITTERS: tuple[int, ...] = REFERENCE_IDS
 """Emitters whose numbers the sensor always gives (the paper's bias-free FY00 and FY01)."""
 
 _TRACK_STREAM = 0x7452  # separates the track-shuffle stream from the per-observation ones
+HEADING_STREAM = 0x4EAD  # the drifting heading of a round's snapshots (observe_snapshots)
+SNAPSHOT_INTERVAL_S = 0.1  # a round's snapshots are this far apart (--heading-drift-deg-s)
 
 
 class SensorError(ValueError):
@@ -156,6 +158,43 @@ class SensorModel:
             )
             readings.append(Reading(track=track, emitter=shown, bearing_rad=bearing))
         return tuple(readings)
+
+
+def observe_snapshots(
+    model: SensorModel,
+    receiver: int,
+    receiver_xy: ArrayLike,
+    emitter_xy: Mapping[int, ArrayLike],
+    tracks: RoundTracks,
+    snapshots: int,
+    heading_drift_rad: float | None = None,
+) -> list[tuple[Reading, ...]]:
+    """The ``snapshots`` (K) snapshots of one round's observation of ``receiver``.
+
+    Snapshot s is :meth:`SensorModel.observe` with ``seq = s`` (its own noise, misses and, with
+    ``model.random_heading``, its own uniform heading). With ``heading_drift_rad`` (use a model
+    with ``random_heading=False``) the heading is one uniform draw for the round plus a random
+    walk of that std per snapshot, from the generator ``(seed, HEADING_STREAM, round,
+    receiver)``, subtracted from every bearing (the result may then be negative: only
+    differences matter). The live sensor (:mod:`simhost.sensor_service`) and the planner's noisy
+    simulation (:mod:`simhost.planner.noisy`) both measure with this function."""
+    if snapshots < 1:
+        raise SensorError(f"snapshots must be >= 1, got {snapshots}")
+    psi = None
+    if heading_drift_rad is not None:
+        hr = np.random.default_rng([model.seed, HEADING_STREAM, int(tracks.round), int(receiver)])
+        psi = hr.uniform(0.0, TWO_PI) + np.cumsum(
+            np.concatenate([[0.0], hr.normal(0.0, heading_drift_rad, snapshots - 1)])
+        )
+    out = []
+    for s in range(snapshots):
+        readings = model.observe(receiver, receiver_xy, emitter_xy, tracks, seq=s)
+        if psi is not None:
+            readings = tuple(
+                Reading(rd.track, rd.emitter, rd.bearing_rad - float(psi[s])) for rd in readings
+            )
+        out.append(readings)
+    return out
 
 
 def bearing_between(readings: Sequence[Reading], lo_track: int, hi_track: int) -> float:

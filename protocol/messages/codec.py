@@ -18,6 +18,7 @@ from protocol.messages.values import (
     MAX_BEARINGS,
     MAX_PAYLOAD_BYTES,
     MAX_SLOTS,
+    MAX_SNAPSHOTS,
     MAX_TRACK,
     SCHEMA_VERSION,
 )
@@ -44,13 +45,19 @@ def to_obj(msg: Message) -> dict[str, Any]:
         if v is None and name in _OMITTED_WHEN_NONE:
             continue
         if name == "bearings":
-            v = [{"track": b.track, "emitter": b.emitter, "bearing_rad": b.bearing_rad} for b in v]
-        elif name == "schedule":
+            v = [_bearing_obj(b) for b in v]
+        elif name == "extra_snapshots":
+            v = [[_bearing_obj(b) for b in snap] for snap in v]
+        elif name == "covariance_xy" or name == "schedule":
             v = [list(row) for row in v]
         elif isinstance(v, tuple):
             v = list(v)
         obj[name] = v
     return obj
+
+
+def _bearing_obj(b: Bearing) -> dict[str, Any]:
+    return {"track": b.track, "emitter": b.emitter, "bearing_rad": b.bearing_rad}
 
 
 # json.dumps(obj, **kw) builds an encoder per call; one shared encoder writes the same bytes.
@@ -74,7 +81,7 @@ def _observation_json(msg: BearingObservation) -> str:
 
 def encode(msg: Message) -> bytes:
     """UTF-8 JSON of a (valid) message; raises ProtocolError if it would exceed the size limit."""
-    if type(msg) is BearingObservation:
+    if type(msg) is BearingObservation and msg.extra_snapshots is None:
         data = _observation_json(msg).encode()
     else:
         data = _ENCODER.encode(to_obj(msg)).encode()
@@ -157,7 +164,7 @@ _INT_FIELDS = {
 }
 # Optional fields left out of the JSON when None (added after schema 1 was fixed: payloads
 # without them stay byte-identical and decodable).
-_OMITTED_WHEN_NONE = frozenset({"altitude_m"})
+_OMITTED_WHEN_NONE = frozenset({"altitude_m", "extra_snapshots", "estimate_xy", "covariance_xy"})
 
 
 def _check_json_type(name: str, v: object, expect: str) -> None:
@@ -267,7 +274,7 @@ def from_obj(obj: dict[str, Any], expected_type: type[M], *, n_drones: int | Non
         elif n in ("emitters", "receivers"):
             _check_number_list(n, v, "int")
             v = tuple(v)
-        elif n in ("target_ned", "position_estimate_xy"):
+        elif n in ("target_ned", "position_estimate_xy", "estimate_xy"):
             _check_number_list(n, v, "float")
             v = tuple(v)
         elif n == "schedule":
@@ -278,6 +285,29 @@ def from_obj(obj: dict[str, Any], expected_type: type[M], *, n_drones: int | Non
             for r, row in enumerate(v):
                 _check_number_list(f"schedule[{r}]", row, "int")
             v = tuple(tuple(row) for row in v)
+        elif n == "covariance_xy":
+            if not isinstance(v, list):
+                raise ProtocolError(n, "must be a JSON array of 2 arrays", v)
+            for i, row in enumerate(v):
+                _check_number_list(f"{n}[{i}]", row, "float")
+            v = tuple(tuple(row) for row in v)
+        elif n == "extra_snapshots":
+            if not isinstance(v, list):
+                raise ProtocolError(n, "must be a JSON array of arrays", v)
+            if len(v) > MAX_SNAPSHOTS:
+                raise ProtocolError(n, f"must hold 1..{MAX_SNAPSHOTS - 1} snapshots", len(v))
+            snaps = []
+            for s_i, snap in enumerate(v):
+                if not isinstance(snap, list):
+                    raise ProtocolError(f"{n}[{s_i}]", "must be a JSON array", snap)
+                if len(snap) > MAX_BEARINGS:
+                    raise ProtocolError(
+                        f"{n}[{s_i}]", f"must hold 0..{MAX_BEARINGS} bearings", len(snap)
+                    )
+                snaps.append(
+                    tuple(_bearing_from_obj(f"{n}[{s_i}][{i}]", b) for i, b in enumerate(snap))
+                )
+            v = tuple(snaps)
         elif n == "bearings":
             if not isinstance(v, list):
                 raise ProtocolError(n, "must be a JSON array", v)
@@ -299,6 +329,9 @@ def from_obj(obj: dict[str, Any], expected_type: type[M], *, n_drones: int | Non
 
 
 _OPTIONAL = {
+    "extra_snapshots",
+    "estimate_xy",
+    "covariance_xy",
     "altitude_m",
     "target_ned",
     "position_estimate_xy",

@@ -14,6 +14,7 @@ from protocol.messages.values import (
     MAX_ABS_TIME_S,
     MAX_BEARINGS,
     MAX_ROUND,
+    MAX_SNAPSHOTS,
     MAX_TRACK,
     _float,
     _int,
@@ -42,7 +43,13 @@ class Bearing:
 @dataclass(frozen=True)
 class BearingObservation:
     """What receiver ``receiver`` measured in round ``round``: ``seq`` 0 is the round's
-    observation, ``seq >= 1`` are probe replies. ``t_s`` is the sensor's time in seconds."""
+    observation, ``seq >= 1`` are probe replies. ``t_s`` is the sensor's time in seconds.
+
+    ``extra_snapshots`` (round observations only, ``--snapshots K`` > 1): the round's further
+    K - 1 snapshots, each a list of 0..16 bearings on the tracks of ``bearings`` (the first
+    snapshot), each with its own unknown heading offset (a missed signal is just absent).
+    None (the default, K = 1) is left out of the JSON, so such payloads are byte-identical to
+    the ones before the field existed."""
 
     TYPE: ClassVar[str] = "BearingObservation"
     receiver: int
@@ -50,6 +57,7 @@ class BearingObservation:
     seq: int
     t_s: float
     bearings: tuple[Bearing, ...]
+    extra_snapshots: tuple[tuple[Bearing, ...], ...] | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "receiver", _int("receiver", self.receiver, 0, MAX_UAV_ID))
@@ -73,12 +81,56 @@ class BearingObservation:
             raise ProtocolError("bearings", "emitter ids must be distinct", known)
         if self.receiver in known:
             raise ProtocolError("bearings", "the receiver cannot be its own emitter", self.receiver)
+        if self.extra_snapshots is not None:
+            object.__setattr__(self, "extra_snapshots", self._check_extra(set(tracks)))
+
+    def _check_extra(self, tracks: set[int]) -> tuple[tuple[Bearing, ...], ...]:
+        snaps = self.extra_snapshots
+        if isinstance(snaps, str | bytes) or not isinstance(snaps, tuple | list):
+            raise ProtocolError("extra_snapshots", "must be a list of bearing lists", snaps)
+        if self.seq != 0:
+            raise ProtocolError("extra_snapshots", "only a round observation (seq 0)", self.seq)
+        if not 1 <= len(snaps) <= MAX_SNAPSHOTS - 1:
+            raise ProtocolError(
+                "extra_snapshots", f"must hold 1..{MAX_SNAPSHOTS - 1} snapshots", len(snaps)
+            )
+        out = []
+        for s, snap in enumerate(snaps):
+            name = f"extra_snapshots[{s}]"
+            if isinstance(snap, str | bytes) or not isinstance(snap, tuple | list):
+                raise ProtocolError(name, "must be a list of bearings", snap)
+            if len(snap) > MAX_BEARINGS:
+                raise ProtocolError(name, f"must hold 0..{MAX_BEARINGS} bearings", len(snap))
+            for i, b in enumerate(snap):
+                if not isinstance(b, Bearing):
+                    raise ProtocolError(f"{name}[{i}]", "must be a Bearing", b)
+            st = [b.track for b in snap]
+            if len(set(st)) != len(st):
+                raise ProtocolError(name, "tracks must be distinct", st)
+            if not set(st) <= tracks:
+                raise ProtocolError(name, "tracks must be those of bearings", sorted(set(st)))
+            out.append(tuple(snap))
+        return tuple(out)
+
+    @property
+    def snapshots(self) -> tuple[tuple[Bearing, ...], ...]:
+        """Every snapshot of the observation: ``bearings`` first, then ``extra_snapshots``."""
+        return (self.bearings, *(self.extra_snapshots or ()))
 
     def check_ids(self, n_drones: int) -> None:
         if self.receiver >= n_drones:
             raise ProtocolError(
                 "receiver", f"not a drone of a {n_drones}-drone formation", self.receiver
             )
+        by_track = {b.track: b.emitter for b in self.bearings}
+        for s, snap in enumerate(self.extra_snapshots or ()):
+            for i, b in enumerate(snap):
+                if b.emitter != by_track[b.track]:
+                    raise ProtocolError(
+                        f"extra_snapshots[{s}][{i}].emitter",
+                        "must be the emitter of its track in bearings",
+                        b.emitter,
+                    )
         for i, b in enumerate(self.bearings):
             if b.emitter is not None and b.emitter >= n_drones:
                 raise ProtocolError(

@@ -8,6 +8,7 @@ from typing import Any, ClassVar
 from protocol.errors import ProtocolError
 from protocol.keys import MAX_UAV_ID
 from protocol.messages.values import (
+    MAX_ABS_COVARIANCE_M2,
     MAX_ABS_TARGET_M,
     MAX_ABS_TIME_S,
     MAX_COUNTERS,
@@ -30,7 +31,12 @@ class CompanionStatus:
     ``error_estimate_m`` its estimated distance to its desired place, ``identification`` how
     it labelled the round's emitters, ``probes`` probes taken this round, ``counters`` its
     rejection/refusal counts, ``last_error`` the last problem seen, ``detail`` a short
-    human-readable reason for the state (e.g. why it is waiting)."""
+    human-readable reason for the state (e.g. why it is waiting).
+
+    ``estimate_xy`` / ``covariance_xy`` (companions running the fused estimator,
+    ``--noise-deg`` > 0): the estimate of its formation-frame position during the round and its
+    2x2 covariance (m^2, row-major ``[[xx, xy], [yx, yy]]``, symmetric, positive semi-definite);
+    None when there is none, and then left out of the JSON (old decoders keep working)."""
 
     TYPE: ClassVar[str] = "CompanionStatus"
     uav: int
@@ -46,6 +52,8 @@ class CompanionStatus:
     last_error: str | None = None
     detail: str | None = None
     t_s: float = 0.0
+    estimate_xy: tuple[float, float] | None = None
+    covariance_xy: tuple[tuple[float, float], tuple[float, float]] | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "uav", _int("uav", self.uav, 0, MAX_UAV_ID))
@@ -86,6 +94,13 @@ class CompanionStatus:
         if self.detail is not None:
             object.__setattr__(self, "detail", _text("detail", self.detail))
         object.__setattr__(self, "t_s", _float("t_s", self.t_s, -MAX_ABS_TIME_S, MAX_ABS_TIME_S))
+        if self.estimate_xy is not None:
+            v = _vec("estimate_xy", self.estimate_xy, 2, MAX_ABS_TARGET_M)
+            object.__setattr__(self, "estimate_xy", v)
+        if self.covariance_xy is not None:
+            object.__setattr__(self, "covariance_xy", _covariance(self.covariance_xy))
+        elif self.estimate_xy is not None:
+            raise ProtocolError("covariance_xy", "an estimate_xy needs its covariance", None)
 
     def check_ids(self, n_drones: int) -> None:
         if self.uav >= n_drones:
@@ -95,3 +110,19 @@ class CompanionStatus:
     def is_round_report(self) -> bool:
         """True when this status reports its round (done, held_*, emitting)."""
         return self.state in ROUND_REPORT_STATES
+
+
+def _covariance(v: object) -> tuple[tuple[float, float], tuple[float, float]]:
+    """A 2x2 covariance: two rows of two finite numbers, symmetric (to 1e-9 relative), with a
+    non-negative diagonal and determinant (to rounding)."""
+    name = "covariance_xy"
+    if isinstance(v, str | bytes) or not isinstance(v, tuple | list) or len(v) != 2:
+        raise ProtocolError(name, "must be a list of 2 rows", v)
+    rows = tuple(_vec(f"{name}[{i}]", r, 2, MAX_ABS_COVARIANCE_M2) for i, r in enumerate(v))
+    (a, b), (c, d) = rows
+    scale = max(abs(a), abs(d), abs(b), abs(c), 1e-300)
+    if abs(b - c) > 1e-9 * scale:
+        raise ProtocolError(name, "must be symmetric", rows)
+    if a < 0 or d < 0 or a * d - b * c < -1e-9 * scale * scale:
+        raise ProtocolError(name, "must be positive semi-definite", rows)
+    return ((rows[0][0], rows[0][1]), (rows[1][0], rows[1][1]))

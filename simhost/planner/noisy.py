@@ -42,20 +42,18 @@ from companion.estimation import (
     OriginEstimate,
     Snapshot,
     advance_network,
-    control_step,
-    fuse_round,
     initial_estimate_at_desired,
     initial_network_state,
 )
+from companion.estimation.receiver import NoiseModel, receiver_round
 from companion.peje import float32_quantize
 from companion.round_logic import DEFAULT_MAX_OFFSET_M
-from protocol.geometry import PAPER_FORMATION, TWO_PI, Formation
-from simhost.sensor import SensorModel
+from protocol.geometry import PAPER_FORMATION, Formation
+from simhost.hover import hover_offsets, odometry_offsets
+from simhost.sensor import SensorModel, observe_snapshots
 
 FloatArray = NDArray[np.float64]
 BELIEF_MODES = ("network", "broadcast", "independent", "exact")
-_HOVER_STREAM = 0x484F
-_HEADING_STREAM = 0x4EAD
 _TRACK_STREAM = 0x7A1C
 
 
@@ -82,6 +80,7 @@ class NoisyMissionConfig:
     formation: Formation = PAPER_FORMATION
     max_offset_m: float = DEFAULT_MAX_OFFSET_M
     float32_transport: bool = False
+    odometry_drift_m: float = 0.0
 
     def __post_init__(self) -> None:
         if self.beliefs not in BELIEF_MODES:
@@ -98,11 +97,35 @@ class NoisyMissionConfig:
     def estimator_config(self) -> EstimatorConfig:
         if self.estimator is not None:
             return self.estimator
+        if self.beliefs in ("network", "broadcast") and self.noise_std_rad > 0:
+            return self.noise_model().estimator_config()  # what a live companion runs
         # with a joint prior the network model carries the hover; without one the estimator does
         hover = self.hover_std_m if self.beliefs in ("independent", "exact") else 0.0
-        return EstimatorConfig(noise_std_rad=self.noise_std_rad, hover_std_m=hover)
+        return EstimatorConfig(
+            noise_std_rad=self.noise_std_rad,
+            hover_std_m=hover,
+            odometry_drift_m=self.odometry_drift_m,
+        )
+
+    def noise_model(self) -> NoiseModel:
+        """What the live companions of this mission assume (``emcon-companion --noise-deg``)."""
+        return NoiseModel(
+            noise_std_rad=self.noise_std_rad,
+            snapshots=self.snapshots,
+            hover_std_m=self.hover_std_m,
+            odometry_drift_m=self.odometry_drift_m,
+            miss_probability=self.miss_probability,
+            start_std_m=self.start_std_m,
+            control=self.control,
+        )
 
     def network_model(self) -> NetworkModel:
+        if (
+            self.estimator is None
+            and self.beliefs in ("network", "broadcast")
+            and self.noise_std_rad > 0
+        ):
+            return self.noise_model().network_model(self.formation)
         est = self.estimator_config()
         return NetworkModel(
             formation=self.formation,
@@ -195,19 +218,15 @@ def _snapshots(
     rng = np.random.default_rng([seed, _TRACK_STREAM, r, k])
     if cfg.wrong_track_probability > 0 and rng.random() < cfg.wrong_track_probability:
         labels = _relabel(labels, emitters, k, cfg.formation.n_drones, rng)
-    psi = None
-    if cfg.heading_drift_rad is not None:
-        hr = np.random.default_rng([seed, _HEADING_STREAM, r, k])
-        psi = hr.uniform(0.0, TWO_PI) + np.cumsum(
-            np.concatenate([[0.0], hr.normal(0.0, cfg.heading_drift_rad, cfg.snapshots - 1)])
-        )
     shots = []
-    for s in range(cfg.snapshots):
-        readings = model.observe(k, pos[k], emitter_xy, tracks, seq=s)  # type: ignore[arg-type]
+    snaps = observe_snapshots(
+        model, k, pos[k], emitter_xy, tracks, cfg.snapshots, cfg.heading_drift_rad
+    )
+    for readings in snaps:
         b = {}
         for rd in readings:
             true_emitter = tracks.emitters_by_track[rd.track]  # type: ignore[attr-defined]
-            b[labels[true_emitter]] = rd.bearing_rad - (0.0 if psi is None else psi[s])
+            b[labels[true_emitter]] = rd.bearing_rad
         shots.append(Snapshot.of(local[k], b))
     return shots
 
@@ -264,16 +283,16 @@ def simulate_noisy_mission(
     moved = np.zeros((n_r, n), dtype=bool)
     status: list[tuple[str, ...]] = []
     dropped: list[tuple[int, int, int]] = []
-    desired = f.all_desired_xy()
 
     def hover(r: int) -> FloatArray:
-        if cfg.hover_std_m <= 0:
-            return np.zeros((n, 2))
-        return np.random.default_rng([seed, _HOVER_STREAM, r]).normal(0.0, cfg.hover_std_m, (n, 2))
+        return hover_offsets(seed, r, n, cfg.hover_std_m)
+
+    def odometry(r: int) -> FloatArray:
+        return odometry_offsets(seed, r, n, cfg.odometry_drift_m)
 
     for r, emitters in enumerate(rounds):
-        local = target + hover(r)
-        pos = start + local
+        local = target + hover(r)  # what LOCAL_POSITION_NED reports
+        pos = start + local - odometry(r)  # where it really is
         positions[r] = pos
         tracks = model.tracks(r, emitters)
         row = [""] * n
@@ -281,23 +300,36 @@ def simulate_noisy_mission(
         new_estimates = list(estimates)
         for k in receivers:
             shots = _snapshots(model, cfg, seed, r, k, pos, local, emitters, tracks)
-            # what the receiver believes about every drone its bearings are labelled with (a
-            # wrong track names a drone that may not emit at all)
-            labels = tuple(sorted({j for s in shots for j in s.emitters}))
-            beliefs = _beliefs(cfg.beliefs, cfg, labels, pos, local, net_state, estimates)
-            joint = (
-                net_state.joint_prior(k, labels)
-                if cfg.beliefs in ("network", "broadcast")
-                else None
+
+            def beliefs_of(
+                labels: tuple[int, ...],
+                pos: FloatArray = pos,
+                local: FloatArray = local,
+                net: NetworkState = net_state,
+                ests: list[OriginEstimate] = estimates,
+            ) -> dict[int, EmitterBelief]:
+                return _beliefs(cfg.beliefs, cfg, labels, pos, local, net, ests)
+
+            step = receiver_round(
+                estimates[k],
+                shots,
+                net_state,
+                k,
+                f,
+                target[k],
+                local[k],
+                r,
+                est_cfg,
+                cfg.control,
+                beliefs_of=None if cfg.beliefs == "network" else beliefs_of,
+                joint=cfg.beliefs in ("network", "broadcast"),
             )
-            res = fuse_round(estimates[k], shots, beliefs, est_cfg, joint=joint, round_index=r)
+            res, dec = step.result, step.decision
             row[k] = res.status
             dropped.extend((r, k, j) for j in res.dropped_emitters)
-            est = res.estimate
-            new_estimates[k] = est
-            est_xy[r, k] = est.position_xy(local[k])
-            est_cov[r, k] = est.cov_m2
-            dec = control_step(est, desired[k], target[k], cfg.control)
+            new_estimates[k] = res.estimate
+            est_xy[r, k] = step.estimate_xy
+            est_cov[r, k] = step.cov_m2
             t = (
                 float32_quantize(dec.target_local_xy)
                 if cfg.float32_transport
@@ -309,7 +341,7 @@ def simulate_noisy_mission(
         estimates = new_estimates
         status.append(tuple(row))
         net_state = advance_network(net_state, emitters, r)
-    positions[n_r] = start + target + hover(n_r)
+    positions[n_r] = start + target + hover(n_r) - odometry(n_r)
     return NoisyMission(
         schedule=rounds,
         positions_xy=positions,

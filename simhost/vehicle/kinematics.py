@@ -94,6 +94,9 @@ class SimVehicle:
         self._pos_ned = np.array([0.0, 0.0, -float(altitude_m)])
         self._vel_ned = np.zeros(3)
         self._target_ned: tuple[float, float, float] | None = None  # last accepted, float32-exact
+        # set_hold_error: (north, east, 0) hover about the target, and odometry drift
+        self._hover_ned = np.zeros(3)
+        self._odometry_ned = np.zeros(3)
         self._arrived = True
         self._yaw_rad = 0.0
         self._armed = False
@@ -129,8 +132,10 @@ class SimVehicle:
 
     @property
     def position_ned(self) -> np.ndarray:
+        """The local NED position the vehicle reports (LOCAL_POSITION_NED): where it holds, plus
+        its hover error (:meth:`set_hold_error`)."""
         with self._cond:
-            return self._pos_ned.copy()
+            return self._pos_ned + self._hover_ned
 
     @property
     def velocity_ned(self) -> np.ndarray:
@@ -139,9 +144,27 @@ class SimVehicle:
 
     @property
     def position_local_xy(self) -> np.ndarray:
-        """(east, north) metres from the start point, float64."""
+        """(east, north) metres from the start point, float64: where it really is (its reported
+        position less its odometry drift)."""
         with self._cond:
-            return np.array([self._pos_ned[1], self._pos_ned[0]])
+            p = self._pos_ned + self._hover_ned - self._odometry_ned
+            return np.array([p[1], p[0]])
+
+    def set_hold_error(
+        self, hover_local_xy: Sequence[float], odometry_local_xy: Sequence[float] = (0.0, 0.0)
+    ) -> None:
+        """Vehicle realism hook (:mod:`simhost.hover`): from now on the vehicle sits
+        ``hover_local_xy`` (east, north) off the position it holds, and reports it
+        (LOCAL_POSITION_NED); its reported local frame has drifted ``odometry_local_xy`` from
+        the true one (the true position is the reported one less the drift). Zeros: exact."""
+        he, hn = (float(v) for v in hover_local_xy)
+        oe, on = (float(v) for v in odometry_local_xy)
+        if not all(math.isfinite(v) for v in (he, hn, oe, on)):
+            raise ValueError(f"hold errors must be finite: {hover_local_xy}, {odometry_local_xy}")
+        with self._cond:
+            self._hover_ned = np.array([hn, he, 0.0])
+            self._odometry_ned = np.array([on, oe, 0.0])
+            self._cond.notify_all()
 
     @property
     def position_xy(self) -> np.ndarray:
