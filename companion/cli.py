@@ -35,6 +35,7 @@ from companion.autopilot import AUTO, AUTOPILOTS, DEFAULT_AUTOPILOT, get_autopil
 from companion.autopilot.altitude import DEFAULT_MIN_ALTITUDE_M
 from companion.clock import Clock, OffsetClock
 from companion.daemon import TIMINGS, Companion, CompanionConfig
+from companion.estimation.receiver import NoiseModel
 from companion.explore import explore_mode_names
 from companion.logs import LEVELS, JsonLogger
 from companion.mission_file import load_mission
@@ -44,6 +45,34 @@ from protocol.formation_cli import add_formation_arguments, formation_from_args
 from protocol.geometry import Formation
 from protocol.mavlink import load_signing_key
 from protocol.messages import MissionBrief
+
+
+def _noise_model(a: argparse.Namespace) -> NoiseModel | None:
+    """The fused estimator's assumptions (None without ``--noise-deg``); ValueError names the
+    option that is wrong."""
+    if not math.isfinite(a.noise_deg) or a.noise_deg < 0:
+        raise ValueError(f"--noise-deg must be finite and >= 0, got {a.noise_deg}")
+    if a.noise_deg == 0:
+        extra = [
+            name
+            for name, on in (
+                ("--snapshots", a.snapshots != 1),
+                ("--hover-error-m", a.hover_error_m != 0),
+                ("--odometry-drift-m-per-round", a.odometry_drift_m_per_round != 0),
+                ("--noise-miss-probability", a.noise_miss_probability != 0),
+            )
+            if on
+        ]
+        if extra:
+            raise ValueError(f"{', '.join(extra)} need --noise-deg > 0")
+        return None
+    return NoiseModel(
+        noise_std_rad=math.radians(a.noise_deg),
+        snapshots=a.snapshots,
+        hover_std_m=a.hover_error_m,
+        odometry_drift_m=a.odometry_drift_m_per_round,
+        miss_probability=a.noise_miss_probability,
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -131,6 +160,27 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=0.0,
         help="assumed per-bearing noise std (identification)",
+    )
+    n = p.add_argument_group("noisy bearings (docs/noise.md): the fused estimator")
+    n.add_argument(
+        "--noise-deg",
+        type=float,
+        default=0.0,
+        help="bearing noise std (deg); > 0: predict rounds fuse every snapshot (0: today's step)",
+    )
+    n.add_argument("--snapshots", type=int, default=1, help="K snapshots per round observation")
+    n.add_argument("--hover-error-m", type=float, default=0.0, help="vehicles' hover std (m)")
+    n.add_argument(
+        "--odometry-drift-m-per-round",
+        type=float,
+        default=0.0,
+        help="random walk of the local position per round and axis (m)",
+    )
+    n.add_argument(
+        "--noise-miss-probability",
+        type=float,
+        default=0.0,
+        help="chance a signal is missed (what the covariance model counts on)",
     )
     p.add_argument("--log-level", choices=sorted(LEVELS), default="info")
     t = p.add_argument_group("silent missions (--timing slotted)")
@@ -233,6 +283,7 @@ def config_from_args(a: argparse.Namespace) -> CompanionConfig:
         identify_method=a.identify,
         deviation_m=a.deviation_m,
         bearing_noise_std_rad=a.bearing_noise_std_rad,
+        noise=_noise_model(a),
         autopilot=None if a.autopilot == AUTO else get_autopilot(a.autopilot),
         timing=a.timing,
         mission=_mission(a, formation, search),

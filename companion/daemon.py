@@ -46,6 +46,8 @@ from companion.explore import (
     get_explore_mode,
 )
 from companion.fc import FlightController
+from companion.fused import FusedNavigator
+from companion.fused_round import FusedRounds
 from companion.logs import JsonLogger
 from companion.perceive import Ambiguous, Labelled, PerceptionError, label
 from companion.round_io import DaemonRoundIO, _Stop
@@ -74,7 +76,7 @@ if TYPE_CHECKING:
 __all__ = ["COUNTERS", "SLOTTED_COUNTERS", "TIMINGS", "Companion", "CompanionConfig", "_Stop"]
 
 
-class Companion(StatusReporter, VehicleWatch):
+class Companion(StatusReporter, VehicleWatch, FusedRounds):
     """One drone's companion: lifecycle, the worker loop and its rounds (module docstring)."""
 
     def __init__(
@@ -125,6 +127,9 @@ class Companion(StatusReporter, VehicleWatch):
             "deviation_m": cfg.deviation_m,
             "noise_std_rad": cfg.bearing_noise_std_rad,
         }
+        self.fused = (  # noisy bearings: predict rounds run the fused estimator
+            None if cfg.noise is None else FusedNavigator(cfg.noise, cfg.formation, cfg.uav)
+        )
         self._slotted = None
         if slotted:
             from companion.slotted import SlottedRunner
@@ -222,6 +227,9 @@ class Companion(StatusReporter, VehicleWatch):
 
     def _on_announcement(self, ann: RoundAnnouncement) -> None:
         role = role_in(ann, self.cfg.uav)
+        if self.fused is not None:  # every round advances the covariance model
+            me = (self.cfg.uav,) if role is Role.EMITTER else ()
+            self.fused.note_round(ann.round, (*ann.emitters, *me))
         self.log.info(
             "round",
             round=ann.round,
@@ -316,6 +324,9 @@ class Companion(StatusReporter, VehicleWatch):
             self.last_error = f"perceive: {exc}"[:500]
             self.log.error("round_failed", round=ann.round, error=str(exc))
             self._report_round(ann, "held_error", detail=str(exc)[:500])
+            return
+        if self.fused is not None and mode.name == "predict":
+            self._run_fused(ann, obs, lab, start, budget)
             return
         rnd = LiveRound(
             uav=cfg.uav,

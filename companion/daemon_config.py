@@ -8,6 +8,7 @@ from pathlib import Path
 
 from companion.autopilot import Autopilot
 from companion.autopilot.altitude import DEFAULT_MIN_ALTITUDE_M
+from companion.estimation.receiver import NoiseModel
 from companion.explore import get_explore_mode
 from companion.peje import SearchParams
 from companion.round_logic import default_max_offset_m
@@ -74,9 +75,15 @@ class CompanionConfig:
     timing: str = "announced"
     mission: MissionBrief | None = None  # slotted: the mission from a file (None: wait for one)
     move_model: MoveModel = field(default_factory=MoveModel)  # slotted: how long moves take
+    # noisy bearings (--noise-deg > 0): predict rounds run the fused estimator
+    # (companion.fused); None: today's predict step, bit for bit
+    noise: NoiseModel | None = None
 
     def __post_init__(self) -> None:
         self.formation.check_id(self.uav)
+        if self.noise is not None and self.bearing_noise_std_rad == 0.0:
+            # identification under noise: the identifiers take the configured sigma
+            object.__setattr__(self, "bearing_noise_std_rad", self.noise.noise_std_rad)
         if self.max_offset_m is None:
             object.__setattr__(self, "max_offset_m", default_max_offset_m(self.formation))
         if self.timing not in TIMINGS:

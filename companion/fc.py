@@ -68,6 +68,8 @@ class FlightController:
         self._stream_rate_hz = stream_rate_hz
         self._clock = clock
         self._lock = threading.Lock()  # altitude rule and stream watch: reader vs worker thread
+        self._positions = threading.Condition()  # LOCAL_POSITION_NED messages seen (counted)
+        self._positions_seen = 0
         self._ext_state_seen = False
         self._ext_state_asked_s: float | None = None
         self._connected_since_s: float | None = None
@@ -121,6 +123,9 @@ class FlightController:
             with self._lock:
                 self.streams.on_message(t)
                 self.altitude.on_position(t, float(msg.z), float(msg.vz))  # type: ignore[attr-defined]
+            with self._positions:
+                self._positions_seen += 1
+                self._positions.notify_all()
         elif mid == MSG_ID_EXTENDED_SYS_STATE:
             with self._lock:
                 self._ext_state_seen = True
@@ -245,6 +250,21 @@ class FlightController:
         if st is None or st.position_ned is None:
             return None
         return local_xy_of_ned(st.position_ned), float(st.position_ned[2])
+
+    def fresh_position_local(
+        self, messages: int = 2, timeout_s: float = 1.0
+    ) -> tuple[float, float] | None:
+        """(east, north) of a LOCAL_POSITION_NED received after this call: waits for
+        ``messages`` more of them (the second one was surely sent after the call), None on
+        timeout. For a vehicle whose position wanders (hover): where it is now."""
+        with self._positions:
+            want = self._positions_seen + messages
+            if not self._positions.wait_for(
+                lambda: self._positions_seen >= want, timeout=max(0.0, timeout_s)
+            ):
+                return None
+        pos = self.position_local()
+        return None if pos is None else pos[0]
 
     def send_target(
         self, local_xy: tuple[float, float], down_m: float

@@ -61,8 +61,12 @@ class StatusReporter:
             "identification": base.identification,
             "probes": base.probes,
             "detail": base.detail,
+            "estimate_xy": base.estimate_xy,
+            "covariance_xy": base.covariance_xy,
         }
         fields.update(changes)
+        if "estimate_xy" not in changes:
+            fields.update(self._current_estimate())
         fields.update(
             seq=self._seq,
             counters=self._all_counters(),
@@ -81,6 +85,16 @@ class StatusReporter:
             self.bus.publish_status(self._status)
         except Exception as exc:  # a closed session must not kill the worker
             self.log.warning("status_not_published", error=str(exc))
+
+    def _current_estimate(self) -> dict[str, Any]:
+        """``estimate_xy`` / ``covariance_xy`` of the fused estimator at the vehicle's current
+        point (every status of a noisy companion carries them), none otherwise."""
+        fused = getattr(self, "fused", None)
+        here = getattr(self, "current_local_xy", None)
+        if fused is None or here is None:
+            return {}
+        xy, cov = fused.position_xy(here)
+        return {"estimate_xy": tuple(map(float, xy)), "covariance_xy": _cov_rows(cov)}
 
     def _report_round(self, ann: RoundAnnouncement, state: str, **changes: Any) -> None:
         base = {
@@ -110,3 +124,9 @@ class StatusReporter:
     @property
     def status(self) -> CompanionStatus:
         return self._status
+
+
+def _cov_rows(cov: Any) -> tuple[tuple[float, float], tuple[float, float]]:
+    """A 2x2 covariance as the status carries it (rows, exactly symmetric)."""
+    a, b, d = float(cov[0][0]), 0.5 * (float(cov[0][1]) + float(cov[1][0])), float(cov[1][1])
+    return ((a, b), (b, d))

@@ -42,8 +42,10 @@ from simhost.mission import (
     run_mission,
 )
 from simhost.mission.resources import default_companion_timeout_s
+from simhost.planner.noise_cli import heading_drift_deg_per_snapshot
 from simhost.planner.starts import default_start_spec, start_positions
 from simhost.report import report_passed
+from simhost.sensor import SNAPSHOT_INTERVAL_S
 from simhost.vehicle.registry import DEFAULT_PERSONALITY, PERSONALITIES
 
 
@@ -71,6 +73,29 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--noise-deg", type=float, default=0.0, help="bearing noise std, degrees [0]")
     p.add_argument(
         "--miss-probability", type=float, default=0.0, help="chance a signal is missed [0]"
+    )
+    n = p.add_argument_group("noisy missions (with --noise-deg > 0; docs/noise.md)")
+    n.add_argument("--snapshots", type=int, default=1, help="K snapshots per round [1]")
+    n.add_argument(
+        "--heading-drift-deg", type=float, default=None, help="heading random walk per snapshot"
+    )
+    n.add_argument(
+        "--heading-drift-deg-s",
+        type=float,
+        default=None,
+        help=f"heading drift rate, deg/s (snapshots {SNAPSHOT_INTERVAL_S:g} s apart)",
+    )
+    n.add_argument(
+        "--hover-error-m",
+        type=float,
+        default=0.0,
+        help="each vehicle holds its target with this position error std per axis [0]",
+    )
+    n.add_argument(
+        "--odometry-drift-m-per-round",
+        type=float,
+        default=0.0,
+        help="random walk of each vehicle's reported local position per round and axis [0]",
     )
     p.add_argument(
         "--hide-emitter-ids",
@@ -159,6 +184,7 @@ def config_from_args(args: argparse.Namespace) -> MissionConfig:
     start = args.start if args.start is not None else default_start_spec(formation)
     start_positions(start, formation)  # a bad start file fails here, before anything starts
     cfg = _config(args, formation, start)
+    cfg.noise_spec()  # the noise options: InvalidNoiseSpec (a ValueError) names the wrong one
     # Fault specs against the formation's size and the schedule's length, before anything starts
     # (the mission checks them again against its plan).
     FaultSet(cfg.faults.faults).check(formation.n_drones, _planned_rounds(cfg.plan), cfg)
@@ -188,6 +214,8 @@ def _config(args: argparse.Namespace, formation: Formation, start: str) -> Missi
             miss_probability=args.miss_probability,
             hide_emitter_ids=args.hide_emitter_ids,
             seed=args.seed,
+            snapshots=args.snapshots,
+            heading_drift_deg=heading_drift_deg_per_snapshot(args),
         ),
         companions=CompanionsConfig(
             spawn=not args.no_spawn,
@@ -199,7 +227,11 @@ def _config(args: argparse.Namespace, formation: Formation, start: str) -> Missi
             ),
         ),
         fleet=FleetConfig(
-            dynamics=args.dynamics, altitude_m=args.altitude_m, autopilot=args.autopilot
+            dynamics=args.dynamics,
+            altitude_m=args.altitude_m,
+            autopilot=args.autopilot,
+            hover_error_m=args.hover_error_m,
+            odometry_drift_m_per_round=args.odometry_drift_m_per_round,
         ),
         conductor=ConductorConfig(
             round_timeout_s=args.round_timeout_s, resend_after_s=args.resend_after_s

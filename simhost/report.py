@@ -253,6 +253,10 @@ def build_report(
         "identifications": idents if hide_ids else {},
         "complete": n_rounds_done == len(plan.schedule),
     }
+    if cfg.noisy:  # noise-free reports keep the keys they always had
+        from simhost.report_noise import noise_report
+
+        rep.update(noise_report(cfg, plan.schedule, results, live_final))
     rep["summary"] = summarise(rep)
     return rep
 
@@ -388,6 +392,9 @@ def render_markdown(report: Mapping[str, Any]) -> str:
                 f"| {','.join(str(k) for k in r.get('late', [])) or '-'} |"
             )
         out.append("")
+    from simhost.report_noise import noise_markdown
+
+    out += noise_markdown(report)
     idents = report.get("identifications") or {}
     if idents:
         out += [

@@ -3,6 +3,10 @@
 * ``emcon/<run>/uav/<k>/bearings``: :meth:`SensorService.publish_round` puts each receiver's
   round observation (seq 0), measured with :class:`simhost.sensor.SensorModel` at the vehicle's
   true position.
+  With ``snapshots`` K > 1 the observation carries the round's K snapshots
+  (:func:`simhost.sensor.observe_snapshots`: snapshot s drawn as ``seq = s``, each with its own
+  heading, or one drifting heading with ``heading_drift_rad``): the first in ``bearings``, the
+  others in ``extra_snapshots`` (docs/protocol.md). K = 1 without drift is today's message.
 * ``emcon/<run>/uav/<k>/probe``: a queryable per drone. The get's payload is a
   :class:`~protocol.messages.ProbeRequest`; the service waits until vehicle k has applied the
   requested (float32) target (``vehicle.wait_for_target``), then replies with a
@@ -49,7 +53,7 @@ from protocol.messages import (
     decode,
     encode,
 )
-from simhost.sensor import Reading, RoundTracks, SensorError, SensorModel
+from simhost.sensor import Reading, RoundTracks, SensorError, SensorModel, observe_snapshots
 
 log = logging.getLogger(__name__)
 
@@ -94,7 +98,15 @@ class SensorService:
         clock: Callable[[], float] = time.monotonic,
         on_event: Callable[[str, dict[str, Any]], None] | None = None,
         onboard: bool = False,
+        snapshots: int = 1,
+        heading_drift_rad: float | None = None,
     ) -> None:
+        if snapshots < 1:
+            raise ValueError(f"snapshots must be >= 1, got {snapshots}")
+        if heading_drift_rad is not None and model.random_heading:
+            raise ValueError("a drifting heading needs a SensorModel with random_heading=False")
+        self.snapshots = int(snapshots)
+        self.heading_drift_rad = heading_drift_rad
         self._session = session
         self._run = keys.check_run(run)
         self.onboard = onboard
@@ -196,9 +208,24 @@ class SensorService:
         if tracks is None:
             raise SensorError("no round in progress")
         emitter_xy = {e: self._vehicles[e].position_xy for e in tracks.emitters_by_track}
-        readings = self.model.observe(
-            receiver, self._vehicles[receiver].position_xy, emitter_xy, tracks, seq=seq
-        )
+        here = self._vehicles[receiver].position_xy
+        extra = None
+        if seq == 0 and (self.snapshots > 1 or self.heading_drift_rad is not None):
+            snaps = observe_snapshots(
+                self.model,
+                receiver,
+                here,
+                emitter_xy,
+                tracks,
+                self.snapshots,
+                self.heading_drift_rad,
+            )
+            readings = snaps[0]
+            if len(snaps) > 1:
+                extra = tuple(to_bearings(rs) for rs in snaps[1:])
+                self._count("snapshots_published", len(snaps))
+        else:
+            readings = self.model.observe(receiver, here, emitter_xy, tracks, seq=seq)
         if len(readings) < 2:
             self._count("observations_too_few_signals")
             return None
@@ -209,6 +236,7 @@ class SensorService:
             seq=seq,
             t_s=self._clock(),
             bearings=to_bearings(readings),
+            extra_snapshots=extra,
         )
 
     def publish_round(self, receivers: Iterable[int]) -> list[int]:

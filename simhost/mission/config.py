@@ -63,6 +63,14 @@ class SensorConfig:
     miss_probability: float = 0.0  # chance a signal is missed
     hide_emitter_ids: bool = False  # withhold every emitter number but FY00's and FY01's
     seed: int = 1
+    snapshots: int = 1  # K snapshots per round observation (needs noise_deg > 0)
+    heading_drift_deg: float | None = None  # heading random walk per snapshot; None: fresh
+
+    @property
+    def heading_drift_rad(self) -> float | None:
+        import math
+
+        return None if self.heading_drift_deg is None else math.radians(self.heading_drift_deg)
 
     def model(self) -> SensorModel:
         import numpy as np
@@ -73,6 +81,7 @@ class SensorConfig:
             noise_std_rad=float(np.radians(self.noise_deg)),
             miss_probability=self.miss_probability,
             hide_emitter_ids=self.hide_emitter_ids,
+            random_heading=self.heading_drift_deg is None,
             seed=self.seed,
         )
 
@@ -93,6 +102,8 @@ class FleetConfig:
     dynamics: str = "instant"  # "instant" | "kinematic"
     altitude_m: float = 10.0  # take-off altitude, the mission altitude every vehicle holds
     autopilot: str = "ardupilot"  # the vehicles' personality (simhost.vehicle.PERSONALITIES)
+    hover_error_m: float = 0.0  # std per axis of the hold error about the target, per round
+    odometry_drift_m_per_round: float = 0.0  # random walk of the reported local position
 
     def personality(self) -> Personality:
         """A new personality object of :attr:`autopilot` (ValueError naming the known ones)."""
@@ -182,6 +193,40 @@ class MissionConfig:
     def run(self) -> str:
         return self.network.run
 
+    @property
+    def noisy(self) -> bool:
+        """Bearing noise configured: the companions run the fused estimator (predict)."""
+        return self.sensor.noise_deg > 0
+
+    def noise_spec(self) -> Any:
+        """The :class:`simhost.planner.noise_plan.NoiseSpec` of the mission (None noise-free):
+        what the noise-aware planner plans for and what the companions assume."""
+        import math
+
+        from simhost.planner.noise_plan import InvalidNoiseSpec, NoiseSpec
+
+        s, f = self.sensor, self.fleet
+        if not self.noisy:
+            extras = {
+                "--snapshots": s.snapshots != 1,
+                "--heading-drift-deg": s.heading_drift_deg is not None,
+                "--hover-error-m": f.hover_error_m != 0.0,
+                "--odometry-drift-m-per-round": f.odometry_drift_m_per_round != 0.0,
+            }
+            given = [k for k, on in extras.items() if on]
+            if given:
+                raise InvalidNoiseSpec(f"{', '.join(given)} need --noise-deg > 0")
+            return None
+        return NoiseSpec(
+            noise_std_rad=math.radians(s.noise_deg),
+            snapshots=s.snapshots,
+            hover_std_m=f.hover_error_m,
+            heading_drift_rad=s.heading_drift_rad,
+            miss_probability=s.miss_probability,
+            sensor_seed=s.seed,
+            odometry_drift_m=f.odometry_drift_m_per_round,
+        )
+
     def to_dict(self) -> dict[str, Any]:
         """The flat dict of the mission's settings (the keys report readers know)."""
         from simhost.faults import config_values
@@ -226,6 +271,11 @@ class MissionConfig:
             d["timing"] = self.timing.mode
             d["slot_s"] = self.timing.slot_s
             d["guard_s"] = self.timing.guard_s
+        if self.noisy:  # noise-free missions keep the keys they always had
+            d["snapshots"] = s.snapshots
+            d["heading_drift_deg"] = s.heading_drift_deg
+            d["hover_error_m"] = self.fleet.hover_error_m
+            d["odometry_drift_m_per_round"] = self.fleet.odometry_drift_m_per_round
         if s.seed != p.seed:
             d["sensor_seed"] = s.seed
         if self.faults.seed != p.seed:

@@ -36,6 +36,7 @@ from simhost.faults import FAULTS, FaultContext, FaultSet
 from simhost.mission.config import MissionConfig, MissionError
 from simhost.mission.launcher import CompanionLauncher, companion_command
 from simhost.mission.network import open_zenoh
+from simhost.mission.noise import apply_hold_errors, companion_noise_args
 from simhost.mission.planning import MissionPlan, make_plan
 from simhost.mission.resources import raise_open_files_limit, vehicle_step_timeout_s
 
@@ -140,7 +141,7 @@ class Mission:
     def _make_plan(self) -> MissionPlan:
         cfg = self.cfg
         t = time.monotonic()
-        plan = make_plan(cfg.plan, cfg.formation)
+        plan = make_plan(cfg.plan, cfg.formation, cfg.noise_spec())
         self.timings["plan_s"] = time.monotonic() - t
         self.say(
             f"planned {len(plan.schedule)} rounds ({plan.info['algorithm']}, {cfg.plan.explore}) "
@@ -229,6 +230,8 @@ class Mission:
             self.cfg.sensor.model(),
             on_event=self.events,
             onboard=self.cfg.timing.slotted,
+            snapshots=self.cfg.sensor.snapshots,
+            heading_drift_rad=self.cfg.sensor.heading_drift_rad,
         )
         self._stack.callback(self.sensor.close)
         self.sensor.start()
@@ -271,6 +274,7 @@ class Mission:
                 *cfg.companions.extra_args,
                 *(("--zenoh-config", str(secure.companion_configs[k])) if secure else ()),
                 *(self.silent.companion_args(k) if self.silent is not None else ()),
+                *companion_noise_args(cfg),
                 *self.faults.companion_args(k),
             ),
         )
@@ -380,7 +384,10 @@ class Mission:
         if not self.faults.empty:
             self.faults.install(self.fault_context)
         for rp in plans:
+            true_xy = apply_hold_errors(self.cfg, self.fleet, conductor, rp.round)
             res = conductor.run_round(rp)
+            if true_xy is not None:
+                res.start_xy = true_xy  # where every vehicle was while the sensor measured
             self.results.append(res)
             lvp = res.max_live_vs_planned_m
             self.say(
@@ -390,6 +397,7 @@ class Mission:
                 f"{'-' if lvp is None else f'{lvp:.1e}'} m  {res.wall_s:.2f} s"
                 + (f"  LATE {res.late}" if res.late else "")
             )
+        apply_hold_errors(self.cfg, self.fleet, conductor, len(plans))  # the final hold
         self.timings["rounds_s"] = time.monotonic() - t
         return self.results
 

@@ -36,8 +36,15 @@ def load_schedule(path: str | Path) -> list[tuple[int, ...]]:
     return [tuple(sorted({0, 1, *(int(e) for e in r)})) for r in rows]
 
 
-def make_plan(cfg: PlanConfig, formation: Formation = PAPER_FORMATION) -> MissionPlan:
-    """Start positions, the schedule (planned or loaded) and the float32-transport prediction."""
+def make_plan(
+    cfg: PlanConfig, formation: Formation = PAPER_FORMATION, noise: Any = None
+) -> MissionPlan:
+    """Start positions, the schedule (planned or loaded) and the float32-transport prediction.
+
+    ``noise`` (a :class:`simhost.planner.noise_plan.NoiseSpec`): plan as ``emcon-simhost plan
+    --noise-deg`` does (the noise-aware schedule, the seeded noisy prediction; its ``"noise"``
+    record in ``info["noise"]``); a loaded schedule is predicted with the same seeded noisy
+    simulation (predict) or noise-free (other modes)."""
     from companion.peje.params import SearchParams
     from simhost.planner import GAConfig, plan, simulate_mission, start_positions
     from simhost.planner.plan import DEFAULT_GA_STEP_M, search_params_for
@@ -55,6 +62,15 @@ def make_plan(cfg: PlanConfig, formation: Formation = PAPER_FORMATION) -> Missio
         predicted = simulate_mission(
             start, tuple(schedule), cfg.explore, params, formation, float32_transport=True
         )
+        if noise is not None and cfg.explore == "predict":
+            from simhost.planner.noisy import simulate_noisy_mission
+
+            seed = cfg.seed if noise.sensor_seed is None else noise.sensor_seed
+            mission = simulate_noisy_mission(
+                start, schedule, noise.mission_config(formation, True), seed
+            )
+            predicted = mission.positions_xy
+            info["noise_prediction"] = "simulate_noisy_mission"
         search = params
     else:
         ga_kw: dict[str, int] = {}
@@ -71,7 +87,10 @@ def make_plan(cfg: PlanConfig, formation: Formation = PAPER_FORMATION) -> Missio
             ga=GAConfig(**ga_kw),
             formation=formation,
             float32_transport=True,
+            noise=noise,
         )
+        if result.noise is not None:
+            info["noise"] = result.noise.to_json_dict()
         schedule = [tuple(int(e) for e in row) for row in result.schedule]
         predicted = result.positions_xy
         search = search_params_for(cfg.algorithm, params, DEFAULT_GA_STEP_M)

@@ -15,6 +15,7 @@ import math
 from simhost.planner.noise_plan import InvalidNoiseSpec, NoiseSpec
 from simhost.planner.noise_search import DEFAULT_POLISH_SWEEPS
 from simhost.planner.plan import PlanResult
+from simhost.sensor import SNAPSHOT_INTERVAL_S
 
 
 def add_noise_arguments(parser: argparse.ArgumentParser) -> None:
@@ -23,6 +24,18 @@ def add_noise_arguments(parser: argparse.ArgumentParser) -> None:
     a("--snapshots", type=int, default=1, help="K, snapshots per round (with --noise-deg)")
     a("--hover-error-m", type=float, default=0.0, help="hover std per axis and round (m)")
     a("--heading-drift-deg", type=float, default=None, help="heading random walk per snapshot")
+    a(
+        "--heading-drift-deg-s",
+        type=float,
+        default=None,
+        help=f"heading drift rate (deg/s; snapshots {SNAPSHOT_INTERVAL_S:g} s apart)",
+    )
+    a(
+        "--odometry-drift-m-per-round",
+        type=float,
+        default=0.0,
+        help="random walk of each vehicle's reported local position per round and axis (m)",
+    )
     a("--miss-probability", type=float, default=0.0, help="chance a signal is missed")
     a("--sensor-seed", type=int, default=None, help="the mission's sensor seed (default --seed)")
     a(
@@ -43,6 +56,8 @@ def noise_from_args(args: argparse.Namespace) -> NoiseSpec | None:
         "--snapshots": args.snapshots != 1,
         "--hover-error-m": args.hover_error_m != 0.0,
         "--heading-drift-deg": args.heading_drift_deg is not None,
+        "--heading-drift-deg-s": getattr(args, "heading_drift_deg_s", None) is not None,
+        "--odometry-drift-m-per-round": getattr(args, "odometry_drift_m_per_round", 0.0) != 0.0,
         "--miss-probability": args.miss_probability != 0.0,
         "--sensor-seed": args.sensor_seed is not None,
     }
@@ -51,7 +66,7 @@ def noise_from_args(args: argparse.Namespace) -> NoiseSpec | None:
         if given:
             raise InvalidNoiseSpec(f"{', '.join(given)} need --noise-deg > 0")
         return None
-    drift = args.heading_drift_deg
+    drift = heading_drift_deg_per_snapshot(args)
     return NoiseSpec(
         noise_std_rad=math.radians(sigma_deg),
         snapshots=args.snapshots,
@@ -60,7 +75,19 @@ def noise_from_args(args: argparse.Namespace) -> NoiseSpec | None:
         miss_probability=args.miss_probability,
         sensor_seed=args.sensor_seed,
         polish_sweeps=args.polish_sweeps,
+        odometry_drift_m=getattr(args, "odometry_drift_m_per_round", 0.0),
     )
+
+
+def heading_drift_deg_per_snapshot(args: argparse.Namespace) -> float | None:
+    """``--heading-drift-deg`` (per snapshot) or ``--heading-drift-deg-s`` times the snapshot
+    interval (:data:`simhost.sensor.SNAPSHOT_INTERVAL_S`); None: a fresh heading per snapshot."""
+    per_s = getattr(args, "heading_drift_deg_s", None)
+    if per_s is not None and args.heading_drift_deg is not None:
+        raise InvalidNoiseSpec("give --heading-drift-deg or --heading-drift-deg-s, not both")
+    if per_s is not None:
+        return float(per_s) * SNAPSHOT_INTERVAL_S
+    return args.heading_drift_deg
 
 
 def noise_summary(result: PlanResult) -> str | None:

@@ -57,7 +57,9 @@ class NoiseSpec:
     heading between a round's snapshots (None: a fresh uniform heading per snapshot, the
     sensor's default); ``miss_probability`` the chance a signal is missed; ``sensor_seed`` the
     mission's sensor seed (None: the plan's seed, as ``emcon-simhost mission`` defaults it);
-    ``polish_sweeps`` the schedule polish's sweep limit (0: the GA alone).
+    ``polish_sweeps`` the schedule polish's sweep limit (0: the GA alone);
+    ``odometry_drift_m`` the random walk per round and axis of every vehicle's reported local
+    position (:mod:`simhost.hover`).
     """
 
     noise_std_rad: float
@@ -67,8 +69,13 @@ class NoiseSpec:
     miss_probability: float = 0.0
     sensor_seed: int | None = None
     polish_sweeps: int = DEFAULT_POLISH_SWEEPS
+    odometry_drift_m: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.odometry_drift_m) and self.odometry_drift_m >= 0):
+            raise InvalidNoiseSpec(
+                f"odometry drift must be finite and >= 0, got {self.odometry_drift_m}"
+            )
         if not (math.isfinite(self.noise_std_rad) and self.noise_std_rad > 0):
             raise InvalidNoiseSpec(f"noise std must be finite and > 0, got {self.noise_std_rad}")
         if not (isinstance(self.snapshots, int) and self.snapshots >= 1):
@@ -98,6 +105,7 @@ class NoiseSpec:
             miss_probability=self.miss_probability,
             formation=formation,
             float32_transport=float32_transport,
+            odometry_drift_m=self.odometry_drift_m,
         )
 
     def network_model(self, formation: Formation) -> NetworkModel:

@@ -1,0 +1,140 @@
+"""A noisy predict round in the daemon (a mixin of :class:`companion.daemon.Companion`): the
+round's snapshots through :class:`companion.fused.FusedNavigator`, then the gate, the target
+and the report with the estimate and its covariance (docs/noise.md, "Live missions").
+
+The local position of the snapshots is the point the vehicle holds (its last target, exact)
+or, when its position wanders (``--hover-error-m``, ``--odometry-drift-m-per-round``), a fresh
+LOCAL_POSITION_NED. The drone moves only when the control law says so (a step inside the
+estimate's uncertainty is not flown); the estimate is kept either way.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+from companion.fused import FusedNavigator, labelled_snapshots
+from companion.perceive import Labelled
+from companion.round_logic import RefusedTarget, check_target, local_xy_of_ned
+from companion.slots import SlotExpired
+from companion.status_report import _cov_rows
+from protocol.messages import BearingObservation, RoundAnnouncement
+
+if TYPE_CHECKING:
+    from companion.daemon_config import CompanionConfig
+    from companion.fc import FlightController
+    from companion.logs import JsonLogger
+    from companion.slotted import SlotBudget
+
+
+class FusedRounds:
+    """The daemon's fused predict round (state on :class:`companion.daemon.Companion`)."""
+
+    cfg: CompanionConfig
+    log: JsonLogger
+    fc: FlightController
+    counters: dict[str, int]
+    last_error: str | None
+    current_local_xy: tuple[float, float] | None
+    fused: FusedNavigator | None
+
+    def _report_round(self, ann: RoundAnnouncement, state: str, **changes: Any) -> None:
+        raise NotImplementedError  # StatusReporter's
+
+    def _hold(self, local_xy: tuple[float, float], budget: SlotBudget | None = None) -> None:
+        raise NotImplementedError  # Companion's
+
+    @property
+    def down_m(self) -> float | None:
+        raise NotImplementedError  # StatusReporter's
+
+    def _snapshot_local_xy(self, start: tuple[float, float]) -> tuple[float, float]:
+        noise = self.cfg.noise
+        if noise is None or (noise.hover_std_m <= 0 and noise.odometry_drift_m <= 0):
+            return start
+        fresh = self.fc.fresh_position_local()
+        if fresh is None:
+            self.log.warning("position_not_fresh", using="held target")
+            return start
+        return fresh
+
+    def _run_fused(
+        self,
+        ann: RoundAnnouncement,
+        obs: BearingObservation,
+        lab: Labelled,
+        start: tuple[float, float],
+        budget: SlotBudget | None,
+    ) -> None:
+        fused = self.fused
+        assert fused is not None and self.down_m is not None
+        fused.note_round(ann.round, (*ann.emitters, *lab.labels.values()))
+        local = self._snapshot_local_xy(start)
+        snaps = labelled_snapshots(obs.snapshots, lab.labels)
+        try:
+            step = fused.receive(ann.round, snaps, local, start)
+        except ValueError as exc:  # a degenerate fix the fusion could not absorb
+            self.counters["rounds_failed"] += 1
+            self.last_error = f"fused: {type(exc).__name__}: {exc}"[:500]
+            self.log.error("round_failed", round=ann.round, error=str(exc))
+            self._report_round(
+                ann, "held_error", detail=str(exc)[:500], identification=lab.identification
+            )
+            return
+        res, dec = step.result, step.decision
+        xy = (float(step.estimate_xy[0]), float(step.estimate_xy[1]))
+        desired = self.cfg.formation.all_desired_xy()[self.cfg.uav]
+        est_fields: dict[str, Any] = {
+            "identification": lab.identification,
+            "position_estimate_xy": xy,
+            "error_estimate_m": math.hypot(xy[0] - desired[0], xy[1] - desired[1]),
+            "estimate_xy": xy,
+            "covariance_xy": _cov_rows(step.cov_m2),
+        }
+        what = (
+            f"fused ({res.status}, {len(snaps)} snapshots): "
+            + (f"step {dec.step_m:.3g} m" if dec.moved else f"held, step {dec.step_m:.3g} m")
+            + f" = {dec.mahalanobis:.3g} sigma"
+        )
+        self.log.info(
+            "fused_round",
+            round=ann.round,
+            status=res.status,
+            reason=res.reason,
+            dropped=list(res.dropped_emitters),
+            moved=dec.moved,
+            step_m=dec.step_m,
+            estimate_xy=xy,
+            local_xy=list(local),
+        )
+        target = (float(dec.target_local_xy[0]), float(dec.target_local_xy[1]))
+        try:
+            if dec.moved:
+                check_target(target, self.down_m, self.cfg.max_offset_m)
+                if budget is not None:
+                    budget.check_move(target)
+        except SlotExpired as exc:
+            self._hold(start, budget)
+            self._report_round(ann, "held_late", detail=str(exc)[:500], **est_fields)
+            return
+        except RefusedTarget as exc:
+            self.counters["refused_targets"] += 1
+            self.last_error = str(exc)[:500]
+            self.log.error("target_refused", round=ann.round, target=exc.target, why=exc.why)
+            self._hold(start, budget)
+            self._report_round(ann, "held_refused", detail=str(exc)[:500], **est_fields)
+            return
+        if dec.moved:
+            try:
+                sent = self.fc.send_target(target, self.down_m)
+            except RefusedTarget as exc:
+                self.counters["refused_targets"] += 1
+                self.last_error = str(exc)[:500]
+                self._report_round(ann, "held_refused", detail=str(exc)[:500], **est_fields)
+                return
+            self.current_local_xy = local_xy_of_ned(sent)
+            self.log.info("target_sent", round=ann.round, target_ned=sent, probes=0)
+            if budget is not None:
+                what = budget.finish("predict", sent) or what
+        self.counters["rounds_done"] += 1
+        self._report_round(ann, "done", detail=what[:500], **est_fields)

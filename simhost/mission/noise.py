@@ -1,0 +1,61 @@
+"""A noisy mission's parts of the lifecycle (docs/noise.md, "Live missions"): what the
+companions are told to assume, and each round's hold errors on the vehicles.
+
+* :func:`companion_noise_args`: ``--noise-deg``, ``--snapshots``, ``--hover-error-m``,
+  ``--odometry-drift-m-per-round``, ``--noise-miss-probability`` for every companion of a
+  predict mission (probe: only ``--bearing-noise-std-rad`` for the identifiers; none in a
+  noise-free mission: its companions run today's predict step);
+* :func:`apply_hold_errors`: before round r (and after the last), every vehicle's hover and
+  odometry drift of :mod:`simhost.hover` (the planner's very draws, seeded by the sensor seed)
+  through :meth:`simhost.vehicle.kinematics.SimVehicle.set_hold_error`; returns the true
+  positions while the sensor measures (the report's ``true_xy``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from simhost.mission.config import MissionConfig
+
+
+def companion_noise_args(cfg: MissionConfig) -> tuple[str, ...]:
+    """What a noisy mission's companions assume (the fused estimator; none noise-free)."""
+    if not cfg.noisy:
+        return ()
+    s, f = cfg.sensor, cfg.fleet
+    if cfg.plan.explore != "predict":  # probe keeps its round; the identifiers still take sigma
+        import math
+
+        return ("--bearing-noise-std-rad", repr(math.radians(s.noise_deg)))
+    return (
+        "--noise-deg",
+        repr(float(s.noise_deg)),
+        "--snapshots",
+        str(s.snapshots),
+        "--hover-error-m",
+        repr(float(f.hover_error_m)),
+        "--odometry-drift-m-per-round",
+        repr(float(f.odometry_drift_m_per_round)),
+        "--noise-miss-probability",
+        repr(float(s.miss_probability)),
+    )
+
+
+def apply_hold_errors(
+    cfg: MissionConfig, fleet: Any, conductor: Any, round_index: int
+) -> np.ndarray | None:
+    """Round ``round_index``'s hover and odometry drift on every vehicle; the true positions
+    then (N, 2), or None in a noise-free mission (the vehicles hold exactly)."""
+    from simhost.hover import hover_offsets, odometry_offsets
+
+    if not cfg.noisy:
+        return None
+    f, n, seed = cfg.fleet, cfg.formation.n_drones, cfg.sensor.seed
+    if f.hover_error_m > 0 or f.odometry_drift_m_per_round > 0:
+        hover = hover_offsets(seed, round_index, n, f.hover_error_m)
+        odo = odometry_offsets(seed, round_index, n, f.odometry_drift_m_per_round)
+        for v in fleet.vehicles:
+            v.set_hold_error(hover[v.drone_id], odo[v.drone_id])
+    return np.asarray(conductor.live_xy(), dtype=float)
