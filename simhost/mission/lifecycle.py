@@ -36,7 +36,7 @@ from simhost.faults import FAULTS, FaultContext, FaultSet
 from simhost.mission.config import MissionConfig, MissionError
 from simhost.mission.launcher import CompanionLauncher, companion_command
 from simhost.mission.network import open_zenoh
-from simhost.mission.noise import apply_hold_errors, companion_noise_args
+from simhost.mission.noise import apply_hold_errors, companion_noise_args, settle_round
 from simhost.mission.planning import MissionPlan, make_plan
 from simhost.mission.resources import raise_open_files_limit, vehicle_step_timeout_s
 
@@ -388,6 +388,7 @@ class Mission:
             res = conductor.run_round(rp)
             if true_xy is not None:
                 res.start_xy = true_xy  # where every vehicle was while the sensor measured
+                settle_round(self.cfg, self.fleet, conductor, res, rp)
             self.results.append(res)
             lvp = res.max_live_vs_planned_m
             self.say(
@@ -397,7 +398,6 @@ class Mission:
                 f"{'-' if lvp is None else f'{lvp:.1e}'} m  {res.wall_s:.2f} s"
                 + (f"  LATE {res.late}" if res.late else "")
             )
-        apply_hold_errors(self.cfg, self.fleet, conductor, len(plans))  # the final hold
         self.timings["rounds_s"] = time.monotonic() - t
         return self.results
 

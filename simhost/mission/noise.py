@@ -8,7 +8,10 @@ companions are told to assume, and each round's hold errors on the vehicles.
 * :func:`apply_hold_errors`: before round r (and after the last), every vehicle's hover and
   odometry drift of :mod:`simhost.hover` (the planner's very draws, seeded by the sensor seed)
   through :meth:`simhost.vehicle.kinematics.SimVehicle.set_hold_error`; returns the true
-  positions while the sensor measures (the report's ``true_xy``).
+  positions while the sensor measures (the report's ``true_xy``);
+* :func:`settle_round`: after round r the next hold errors (round r + 1's, or the final hold
+  after the last round) and the round's live positions, error and live-against-planned again
+  from there: the plan's position after round r is the new target with round r + 1's hover.
 """
 
 from __future__ import annotations
@@ -59,3 +62,16 @@ def apply_hold_errors(
         for v in fleet.vehicles:
             v.set_hold_error(hover[v.drone_id], odo[v.drone_id])
     return np.asarray(conductor.live_xy(), dtype=float)
+
+
+def settle_round(cfg: MissionConfig, fleet: Any, conductor: Any, res: Any, plan: Any) -> None:
+    """Round ``res.round`` done: the next round's hold errors on the vehicles, and ``res``'s
+    live positions and errors measured again with them (see the module docstring)."""
+    from simhost.report import max_distance_m
+
+    apply_hold_errors(cfg, fleet, conductor, res.round + 1)
+    live = np.asarray(conductor.live_xy(), dtype=float)
+    res.live_xy = live
+    res.max_error_m = max_distance_m(live, cfg.formation.all_desired_xy())
+    if plan.predicted_xy is not None:
+        res.max_live_vs_planned_m = max_distance_m(live, plan.predicted_xy)
