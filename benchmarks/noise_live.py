@@ -12,7 +12,8 @@ the identifications made and right.
         [--out out/noise_live] [--rounds 30] [--jobs 1] [--json FILE]
 
 Cases: ``k1`` 0.1 deg; ``k10`` 0.1 deg, 10 snapshots; ``s1`` 1 deg; ``nees`` 0.5 deg; ``hover``
-0.1 deg with ``--hover-error-m 0.05``; ``s2`` 2 deg with ``--hide-emitter-ids``; ``probe``
+0.1 deg with ``--hover-error-m 0.05``; ``s2`` 2 deg; ``s2h`` 2 deg with ``--hide-emitter-ids``
+(identification under noise); ``probe``
 probe mode at 0.1 deg. ``quick`` = k1, k10. Each mission gets its own ports (so ``--jobs 2``
 can run two at once).
 """
@@ -54,11 +55,12 @@ CASES = (
         ("--noise-deg", "0.1", "--hover-error-m", "0.05"),
         "final <= 0.35 m",
     ),
+    Case("s2", "2°, K=1", ("--noise-deg", "2"), "final < start every seed"),
     Case(
-        "s2",
+        "s2h",
         "2°, K=1, withheld ids",
         ("--noise-deg", "2", "--hide-emitter-ids"),
-        "final < start every seed, identification never wrong",
+        "identification never wrong (ambiguous: hold)",
     ),
     Case("probe", "probe, 0.1°", ("--explore", "probe", "--noise-deg", "0.1"), "reported"),
 )
@@ -141,8 +143,9 @@ def summarise(case: Case, runs: list[dict[str, Any]]) -> dict[str, Any]:
 def table(rows: list[dict[str, Any]]) -> str:
     out = [
         "| case | seeds | final max error per seed (m) | median (m) | worst drone's bound (m) "
-        "| median / bound | NEES (rounds) | in 2σ | identifications right | live - plan (m) |",
-        "|---|---|---|---:|---:|---:|---|---:|---|---:|",
+        "| median / bound | NEES (rounds) | in 2σ | identifications right | below start "
+        "| live - plan (m) |",
+        "|---|---|---|---:|---:|---:|---|---:|---|---|---:|",
     ]
     for r in rows:
         nees = "-" if r["nees_mean"] is None else f"{r['nees_mean']:.2f} ({r['receiver_rounds']})"
@@ -154,7 +157,8 @@ def table(rows: list[dict[str, Any]]) -> str:
             f"| {r['label']} | {','.join(map(str, r['seeds']))} | "
             + ", ".join(f"{v:.3g}" for v in r["final_max_error_m"])
             + f" | {r['median_m']:.3g} | {r['bound_worst_m']:.3g} | {r['ratio']:.2f} | {nees} "
-            f"| {in2} | {ident} | {r['max_live_vs_planned_m']:.1e} |"
+            f"| {in2} | {ident} | {'yes' if r['below_start_every_seed'] else 'NO'} "
+            f"| {r['max_live_vs_planned_m']:.1e} |"
         )
     return "\n".join(out)
 
