@@ -12,7 +12,10 @@ drone receives:
    :class:`companion.explore.RoundIO`: ``measure_at`` visits each candidate (float32 target over
    MAVLink, then a ``probe`` get measured there, matched by track). ``probe`` runs ADNS over the
    candidates, ``predict`` moves on the one observation. An announcement of a mode this
-   companion does not know is dropped as ``malformed``.
+   companion does not know is dropped as ``malformed``. With noise configured
+   (``CompanionConfig.noise``, ``--noise-deg``) predict rounds run the fused estimator instead
+   (:mod:`companion.fused_round`: every snapshot, fusion across rounds, the deadband), and
+   every status carries ``estimate_xy`` / ``covariance_xy``.
 3. **Execute**: gate the target (finite, within ``max_offset_m`` of the start point), send it and
    keep streaming it; report ``done`` with target, position and error estimates.
 
