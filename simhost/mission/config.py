@@ -217,6 +217,11 @@ class MissionConfig:
             if given:
                 raise InvalidNoiseSpec(f"{', '.join(given)} need --noise-deg > 0")
             return None
+        if self.timing.slotted and (f.hover_error_m > 0 or f.odometry_drift_m_per_round > 0):
+            raise InvalidNoiseSpec(
+                "--hover-error-m and --odometry-drift-m-per-round are for announced missions "
+                "(a silent mission's slot clock does not move the vehicles' hold errors)"
+            )
         return NoiseSpec(
             noise_std_rad=math.radians(s.noise_deg),
             snapshots=s.snapshots,

@@ -69,6 +69,7 @@ def test_noise_free_mission_keeps_its_config_keys_and_companion_args() -> None:
         ("--hover-error-m", "0.1"),
         ("--odometry-drift-m-per-round", "0.1"),
         ("--noise-deg", "0.1", "--heading-drift-deg", "1", "--heading-drift-deg-s", "1"),
+        ("--noise-deg", "0.1", "--hover-error-m", "0.1", "--timing", "slotted"),
     ],
 )
 def test_bad_noise_options_are_named(argv: tuple[str, ...]) -> None:
