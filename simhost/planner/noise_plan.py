@@ -201,7 +201,7 @@ class NoisePrediction:
         """The plan JSON's ``"noise"`` record (docs/noise.md, "Planning for noise")."""
         s = self.spec
         drift = s.heading_drift_rad
-        return {
+        out: dict[str, Any] = {
             "noise_deg": math.degrees(s.noise_std_rad),
             "noise_std_rad": s.noise_std_rad,
             "snapshots": s.snapshots,
@@ -226,6 +226,9 @@ class NoisePrediction:
             "status": None if self.status is None else [list(r) for r in self.status],
             "moved": None if self.moved is None else np.asarray(self.moved).tolist(),
         }
+        if s.odometry_drift_m > 0:  # plans without it keep their keys
+            out["odometry_drift_m"] = s.odometry_drift_m
+        return out
 
 
 def predict_noisy(
