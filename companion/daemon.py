@@ -310,6 +310,15 @@ class Companion(StatusReporter, VehicleWatch, FusedRounds):
             except SlotExpired as exc:
                 self._held_late(ann, exc, start, budget)
                 return
+        if self.fused is not None and mode.name == "predict" and ann.hidden_emitters == 0:
+            try:
+                self._run_fused(ann, obs, None, start, budget)
+            except PerceptionError as exc:
+                self.counters["rounds_failed"] += 1
+                self.last_error = f"perceive: {exc}"[:500]
+                self.log.error("round_failed", round=ann.round, error=str(exc))
+                self._report_round(ann, "held_error", detail=str(exc)[:500])
+            return
         try:
             lab = label(obs, ann, cfg.uav, cfg.formation, **self._identify_kw)
         except Ambiguous as exc:

@@ -14,7 +14,7 @@ import math
 from typing import TYPE_CHECKING, Any
 
 from companion.fused import FusedNavigator, labelled_snapshots
-from companion.perceive import Labelled
+from companion.perceive import Labelled, PerceptionError
 from companion.round_logic import RefusedTarget, check_target, local_xy_of_ned
 from companion.slots import SlotExpired
 from companion.status_report import _cov_rows
@@ -25,6 +25,23 @@ if TYPE_CHECKING:
     from companion.fc import FlightController
     from companion.logs import JsonLogger
     from companion.slotted import SlotBudget
+
+
+def named_snapshots(obs: BearingObservation, ann: RoundAnnouncement) -> list[dict[int, float]]:
+    """Each snapshot's bearings by the emitter the sensor names; :class:`PerceptionError` if one
+    is unnamed or not announced."""
+    out = []
+    for snap in obs.snapshots:
+        b: dict[int, float] = {}
+        for x in snap:
+            if x.emitter is None or x.emitter not in ann.emitters:
+                raise PerceptionError(
+                    f"track {x.track}: emitter {x.emitter} is not one of round {ann.round}'s "
+                    f"announced emitters {list(ann.emitters)}"
+                )
+            b[x.emitter] = x.bearing_rad
+        out.append(b)
+    return out
 
 
 class FusedRounds:
@@ -62,30 +79,36 @@ class FusedRounds:
         self,
         ann: RoundAnnouncement,
         obs: BearingObservation,
-        lab: Labelled,
+        lab: Labelled | None,
         start: tuple[float, float],
         budget: SlotBudget | None,
     ) -> None:
+        """The fused predict round. ``lab`` None: every bearing names its emitter (no emitter
+        withheld), so each snapshot is used as it is, a missed signal simply absent (the sim's
+        way; ``label`` would refuse an observation with a bearing missing)."""
         fused = self.fused
         assert fused is not None and self.down_m is not None
-        fused.note_round(ann.round, (*ann.emitters, *lab.labels.values()))
+        if lab is None:
+            snaps = named_snapshots(obs, ann)
+            ident = None
+        else:
+            fused.note_round(ann.round, (*ann.emitters, *lab.labels.values()))
+            snaps = labelled_snapshots(obs.snapshots, lab.labels)
+            ident = lab.identification
         local = self._snapshot_local_xy(start)
-        snaps = labelled_snapshots(obs.snapshots, lab.labels)
         try:
             step = fused.receive(ann.round, snaps, local, start)
         except ValueError as exc:  # a degenerate fix the fusion could not absorb
             self.counters["rounds_failed"] += 1
             self.last_error = f"fused: {type(exc).__name__}: {exc}"[:500]
             self.log.error("round_failed", round=ann.round, error=str(exc))
-            self._report_round(
-                ann, "held_error", detail=str(exc)[:500], identification=lab.identification
-            )
+            self._report_round(ann, "held_error", detail=str(exc)[:500], identification=ident)
             return
         res, dec = step.result, step.decision
         xy = (float(step.estimate_xy[0]), float(step.estimate_xy[1]))
         desired = self.cfg.formation.all_desired_xy()[self.cfg.uav]
         est_fields: dict[str, Any] = {
-            "identification": lab.identification,
+            "identification": ident,
             "position_estimate_xy": xy,
             "error_estimate_m": math.hypot(xy[0] - desired[0], xy[1] - desired[1]),
             "estimate_xy": xy,

@@ -220,9 +220,11 @@ class SensorService:
                 self.snapshots,
                 self.heading_drift_rad,
             )
-            readings = snaps[0]
+            # the first snapshot with two bearings carries the message (misses)
+            first = next((i for i, rs in enumerate(snaps) if len(rs) >= 2), 0)
+            readings = snaps[first]
             if len(snaps) > 1:
-                extra = tuple(to_bearings(rs) for rs in snaps[1:])
+                extra = tuple(to_bearings(rs) for i, rs in enumerate(snaps) if i != first)
                 self._count("snapshots_published", len(snaps))
         else:
             readings = self.model.observe(receiver, here, emitter_xy, tracks, seq=seq)

@@ -46,8 +46,9 @@ class BearingObservation:
     observation, ``seq >= 1`` are probe replies. ``t_s`` is the sensor's time in seconds.
 
     ``extra_snapshots`` (round observations only, ``--snapshots K`` > 1): the round's further
-    K - 1 snapshots, each a list of 0..16 bearings on the tracks of ``bearings`` (the first
-    snapshot), each with its own unknown heading offset (a missed signal is just absent).
+    K - 1 snapshots, each a list of 0..16 bearings on the round's tracks (distinct within a
+    snapshot; a track names the same emitter in every snapshot), each with its own unknown
+    heading offset (a missed signal is just absent).
     None (the default, K = 1) is left out of the JSON, so such payloads are byte-identical to
     the ones before the field existed."""
 
@@ -82,9 +83,9 @@ class BearingObservation:
         if self.receiver in known:
             raise ProtocolError("bearings", "the receiver cannot be its own emitter", self.receiver)
         if self.extra_snapshots is not None:
-            object.__setattr__(self, "extra_snapshots", self._check_extra(set(tracks)))
+            object.__setattr__(self, "extra_snapshots", self._check_extra())
 
-    def _check_extra(self, tracks: set[int]) -> tuple[tuple[Bearing, ...], ...]:
+    def _check_extra(self) -> tuple[tuple[Bearing, ...], ...]:
         snaps = self.extra_snapshots
         if isinstance(snaps, str | bytes) or not isinstance(snaps, tuple | list):
             raise ProtocolError("extra_snapshots", "must be a list of bearing lists", snaps)
@@ -107,8 +108,8 @@ class BearingObservation:
             st = [b.track for b in snap]
             if len(set(st)) != len(st):
                 raise ProtocolError(name, "tracks must be distinct", st)
-            if not set(st) <= tracks:
-                raise ProtocolError(name, "tracks must be those of bearings", sorted(set(st)))
+            if any(b.emitter == self.receiver for b in snap):
+                raise ProtocolError(name, "the receiver cannot be its own emitter", self.receiver)
             out.append(tuple(snap))
         return tuple(out)
 
@@ -125,10 +126,16 @@ class BearingObservation:
         by_track = {b.track: b.emitter for b in self.bearings}
         for s, snap in enumerate(self.extra_snapshots or ()):
             for i, b in enumerate(snap):
-                if b.emitter != by_track[b.track]:
+                if b.emitter != by_track.setdefault(b.track, b.emitter):
                     raise ProtocolError(
                         f"extra_snapshots[{s}][{i}].emitter",
-                        "must be the emitter of its track in bearings",
+                        "must be the emitter its track has in the other snapshots",
+                        b.emitter,
+                    )
+                if b.emitter is not None and b.emitter >= n_drones:
+                    raise ProtocolError(
+                        f"extra_snapshots[{s}][{i}].emitter",
+                        f"not a drone of a {n_drones}-drone formation",
                         b.emitter,
                     )
         for i, b in enumerate(self.bearings):

@@ -44,7 +44,7 @@ def test_snapshots_round_trip_and_k1_payload_unchanged() -> None:
     [
         ("x", "extra_snapshots"),
         ((), "extra_snapshots"),  # present means at least one more snapshot
-        (((Bearing(7, 0, 1.0),),), "extra_snapshots[0]"),  # a track the round does not have
+        (((Bearing(7, 5, 1.0),),), "extra_snapshots[0]"),  # the receiver as its own emitter
         (((Bearing(0, 0, 1.0), Bearing(0, 0, 1.1)),), "extra_snapshots[0]"),
         ((("b",),), "extra_snapshots[0][0]"),
     ],
@@ -60,6 +60,8 @@ def test_snapshots_only_on_a_round_observation_and_with_their_tracks_emitters() 
         BearingObservation(5, 3, 2, 1.0, B, extra_snapshots=((Bearing(0, 0, 1.0),),))
     payload = json.loads(encode(_obs(extra_snapshots=((Bearing(0, 0, 1.0),),))))
     payload["extra_snapshots"][0][0]["emitter"] = 1  # track 0 is FY00's
+    ok = _obs(extra_snapshots=((Bearing(7, 4, 1.0),),))  # a track missed in bearings: fine
+    assert decode(encode(ok), BearingObservation, n_drones=10) == ok
     with pytest.raises(ProtocolError) as e:
         decode(json.dumps(payload).encode(), BearingObservation, n_drones=10)
     assert e.value.field == "extra_snapshots[0][0].emitter"
