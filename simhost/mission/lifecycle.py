@@ -36,6 +36,7 @@ from simhost.faults import FAULTS, FaultContext, FaultSet
 from simhost.mission.config import MissionConfig, MissionError
 from simhost.mission.launcher import CompanionLauncher, companion_command
 from simhost.mission.network import open_zenoh
+from simhost.mission.noise import apply_hold_errors, companion_noise_args, settle_round
 from simhost.mission.planning import MissionPlan, make_plan
 from simhost.mission.resources import raise_open_files_limit, vehicle_step_timeout_s
 
@@ -140,7 +141,7 @@ class Mission:
     def _make_plan(self) -> MissionPlan:
         cfg = self.cfg
         t = time.monotonic()
-        plan = make_plan(cfg.plan, cfg.formation)
+        plan = make_plan(cfg.plan, cfg.formation, cfg.noise_spec())
         self.timings["plan_s"] = time.monotonic() - t
         self.say(
             f"planned {len(plan.schedule)} rounds ({plan.info['algorithm']}, {cfg.plan.explore}) "
@@ -232,6 +233,8 @@ class Mission:
             # a probe is a flight under kinematic dynamics: the companion's query timeout (its
             # move model's flight time + --probe-timeout-s) bounds the wait, not this one
             probe_timeout_s=2.0 if self.cfg.fleet.dynamics == "instant" else 60.0,
+            snapshots=self.cfg.sensor.snapshots,
+            heading_drift_rad=self.cfg.sensor.heading_drift_rad,
         )
         self._stack.callback(self.sensor.close)
         self.sensor.start()
@@ -274,6 +277,7 @@ class Mission:
                 *cfg.companions.extra_args,
                 *(("--zenoh-config", str(secure.companion_configs[k])) if secure else ()),
                 *(self.silent.companion_args(k) if self.silent is not None else ()),
+                *companion_noise_args(cfg),
                 *self.faults.companion_args(k),
             ),
         )
@@ -395,7 +399,11 @@ class Mission:
         if not self.faults.empty:
             self.faults.install(self.fault_context)
         for rp in plans:
+            true_xy = apply_hold_errors(self.cfg, self.fleet, conductor, rp.round)
             res = conductor.run_round(rp)
+            if true_xy is not None:
+                res.start_xy = true_xy  # where every vehicle was while the sensor measured
+                settle_round(self.cfg, self.fleet, conductor, res, rp)
             self.results.append(res)
             lvp = res.max_live_vs_planned_m
             self.say(
