@@ -4,18 +4,30 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 from protocol import mavlink as mav
-from protocol.autopilot_modes import COPTER_MODES, copter_mode_name
+from protocol.autopilot_modes import (
+    COPTER_MODES,
+    MAV_LANDED_STATE_IN_AIR,
+    MAV_LANDED_STATE_LANDING,
+    MAV_LANDED_STATE_ON_GROUND,
+    copter_mode_name,
+)
+from simhost.vehicle import autoflight
+from simhost.vehicle.params import ARDUCOPTER_PARAMS, ParamDef
 from simhost.vehicle.personality import Personality, PrepareStep, finite_altitude
+
+if TYPE_CHECKING:
+    from simhost.vehicle.kinematics import SimVehicle
 
 _GUIDED = COPTER_MODES["GUIDED"]
 #: modes whose HEARTBEAT carries MAV_MODE_FLAG_GUIDED_ENABLED (ArduCopter's ``mode.h`` auto modes)
 _AUTOPILOT_MODES = frozenset(
     COPTER_MODES[m] for m in ("AUTO", "GUIDED", "RTL", "LAND", "SMART_RTL")
 )
-_EXTENDED_STATUS, _POSITION, _EXTRA1, _ALL = 2, 6, 10, 0  # MAV_DATA_STREAM
+_AUTO, _RTL, _LAND = COPTER_MODES["AUTO"], COPTER_MODES["RTL"], COPTER_MODES["LAND"]
+_EXTENDED_STATUS, _POSITION, _EXTRA1, _EXTRA2, _EXTRA3, _ALL = 2, 6, 10, 11, 12, 0
 
 
 class ArduCopter(Personality):
@@ -37,19 +49,35 @@ class ArduCopter(Personality):
         mav.MSG_ID_ATTITUDE: 4.0,
         mav.MSG_ID_HOME_POSITION: 1.0,
         mav.MSG_ID_POSITION_TARGET_LOCAL_NED: 0.0,  # only on request, as ArduCopter
+        mav.MSG_ID_GPS_RAW_INT: 2.0,
+        mav.MSG_ID_VFR_HUD: 4.0,
+        mav.MSG_ID_BATTERY_STATUS: 1.0,
+        mav.MSG_ID_SYSTEM_TIME: 1.0,
     }
+    # ArduCopter's GCS_MAVLink_Copter stream groups (the messages this simulation sends)
     data_stream_groups: ClassVar[dict[int, tuple[int, ...]]] = {
-        _EXTENDED_STATUS: (mav.MSG_ID_SYS_STATUS, mav.MSG_ID_EXTENDED_SYS_STATE),
+        _EXTENDED_STATUS: (
+            mav.MSG_ID_SYS_STATUS,
+            mav.MSG_ID_EXTENDED_SYS_STATE,
+            mav.MSG_ID_GPS_RAW_INT,
+        ),
         _POSITION: (mav.MSG_ID_GLOBAL_POSITION_INT, mav.MSG_ID_LOCAL_POSITION_NED),
         _EXTRA1: (mav.MSG_ID_ATTITUDE,),
+        _EXTRA2: (mav.MSG_ID_VFR_HUD,),
+        _EXTRA3: (mav.MSG_ID_BATTERY_STATUS, mav.MSG_ID_SYSTEM_TIME),
         _ALL: (
             mav.MSG_ID_SYS_STATUS,
             mav.MSG_ID_EXTENDED_SYS_STATE,
+            mav.MSG_ID_GPS_RAW_INT,
             mav.MSG_ID_GLOBAL_POSITION_INT,
             mav.MSG_ID_LOCAL_POSITION_NED,
             mav.MSG_ID_ATTITUDE,
+            mav.MSG_ID_VFR_HUD,
+            mav.MSG_ID_BATTERY_STATUS,
+            mav.MSG_ID_SYSTEM_TIME,
         ),
     }
+    parameters: ClassVar[tuple[ParamDef, ...]] = ARDUCOPTER_PARAMS
     flight_sw_version: ClassVar[int] = 0x04050000  # 4.5.0
     offboard_mode: ClassVar[str] = "GUIDED"
     hold_mode: ClassVar[str] = "LOITER"
@@ -73,6 +101,28 @@ class ArduCopter(Personality):
         if armed:
             bm |= mav.MAV_MODE_FLAG_SAFETY_ARMED
         return bm
+
+    def landed_state(self, flying: bool, custom_mode: int) -> int:
+        if not flying:
+            return MAV_LANDED_STATE_ON_GROUND
+        return MAV_LANDED_STATE_LANDING if custom_mode == _LAND else MAV_LANDED_STATE_IN_AIR
+
+    def check_mode_change(self, v: SimVehicle, custom_mode: int, now_s: float) -> int:
+        if custom_mode == _AUTO:  # no mission can be uploaded (mission_protocol)
+            v.say(mav.MAV_SEVERITY_WARNING, "Mode change to AUTO failed: no mission")
+            return mav.MAV_RESULT_FAILED
+        return self.check_mode(custom_mode)
+
+    def check_takeoff_flying(self) -> int:
+        return mav.MAV_RESULT_FAILED  # Mode::do_user_takeoff: not landed
+
+    def on_tick(self, v: SimVehicle, now_s: float) -> None:
+        mode = v.custom_mode
+        if mode in (_RTL, _LAND):
+            kind = autoflight.RTL if mode == _RTL else autoflight.LAND
+            autoflight.step(v, kind, now_s, autoflight.copter_profile(v))
+        elif "af_kind" in v.autopilot_state:
+            autoflight.stop(v)
 
     def check_disarm(self, *, airborne: bool, force: bool) -> int:
         if airborne and not force:

@@ -8,6 +8,7 @@ from typing import Any
 from protocol.ids import DEFAULT_BASE_PORT, vehicle_port
 from protocol.mavlink import TlogWriter
 from simhost.vehicle.ardupilot import ArduCopter
+from simhost.vehicle.gcs_udp import GcsUdpEndpoint
 from simhost.vehicle.kinematics import SimVehicle
 from simhost.vehicle.loop import IoLoop
 from simhost.vehicle.personality import Personality
@@ -19,6 +20,8 @@ class Fleet:
 
     ``personality``: the autopilot every vehicle behaves like (default ArduCopter; one object
     shared by all vehicles, see :mod:`simhost.vehicle.registry`).
+    ``gcs_udp``: one ground-station UDP endpoint for every vehicle
+    (:class:`~simhost.vehicle.gcs_udp.GcsUdpEndpoint`: two-way, answers come back to the GCS).
     """
 
     def __init__(
@@ -49,15 +52,20 @@ class Fleet:
             )
             for k, origin in enumerate(origins_xy)
         ]
+        self.gcs_endpoint = (
+            GcsUdpEndpoint(gcs_udp, self.loop, signing_key=signing_key, tlog=tlog)
+            if gcs_udp is not None
+            else None
+        )
         self.servers = [
             VehicleServer(
                 v,
                 vehicle_port(base_port, v.drone_id),
                 signing_key=signing_key,
                 tlog=tlog,
-                gcs_udp=gcs_udp,
                 host=host,
                 loop=self.loop,
+                gcs_endpoint=self.gcs_endpoint,
             )
             for v in self.vehicles
         ]
@@ -79,18 +87,24 @@ class Fleet:
         self.loop.start()
         started: list[VehicleServer] = []
         try:
+            if self.gcs_endpoint is not None:
+                self.gcs_endpoint.open()
             for s in self.servers:
                 s.start()
                 started.append(s)
         except OSError:
             for s in started:
                 s.close()
+            if self.gcs_endpoint is not None:
+                self.gcs_endpoint.close()
             self.loop.close()
             raise
 
     def close(self) -> None:
         for s in self.servers:
             s.close()
+        if self.gcs_endpoint is not None:
+            self.gcs_endpoint.close()
         self.loop.close()
 
     def __enter__(self) -> Fleet:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -18,6 +19,7 @@ import numpy as np
 from protocol import mavlink as mav
 from protocol.ids import sysid_of
 from simhost.vehicle.ardupilot import ArduCopter
+from simhost.vehicle.params import ParamStore
 from simhost.vehicle.personality import Personality
 
 EARTH_RADIUS_M = 6_378_137.0
@@ -116,6 +118,9 @@ class SimVehicle:
             "commands": 0,
             "commands_unsupported": 0,
         }
+        # the autopilot's parameters (simhost.vehicle.params) and its STATUSTEXTs to send
+        self.params = ParamStore(self.personality.parameters, self)
+        self.status_texts: deque[tuple[int, str]] = deque(maxlen=64)
 
     # ------------------------------------------------------------------ read-only state
     @property
@@ -332,6 +337,19 @@ class SimVehicle:
             self._vel_ned[:] = 0.0
             self._arrived = True
             self._cond.notify_all()
+
+    def say(self, severity: int, text: str) -> None:
+        """Queue a STATUSTEXT (the server sends it to every client)."""
+        self.status_texts.append((int(severity), text))
+
+    def fly_locked(self, pos_ned: Sequence[float], vel_ned: Sequence[float]) -> None:
+        """The autopilot's own flight (RTL, LAND: :mod:`simhost.vehicle.autoflight`) moves the
+        vehicle; the caller holds the lock. The target follows, so nothing else moves it."""
+        self._pos_ned[:] = [float(x) for x in pos_ned]
+        self._vel_ned[:] = [float(x) for x in vel_ned]
+        self._target_ned = f32_tuple(self._pos_ned)
+        self._arrived = True
+        self._cond.notify_all()
 
     def tick(self, dt_s: float) -> None:
         """Advance kinematic dynamics by ``dt_s`` (no-op for instant)."""

@@ -230,7 +230,9 @@ class VehicleMessages:
             return self.autopilot_version(
                 uid=v.sysid, capabilities=p.capabilities, flight_sw_version=p.flight_sw_version
             )
-        return None
+        from simhost.vehicle import telemetry  # GPS_RAW_INT, VFR_HUD, BATTERY_STATUS, ...
+
+        return telemetry.stream(self.encoder, mid, v)
 
 
 __all__ = ["CAPABILITIES", "SENSORS", "VehicleMessages"]

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, ClassVar
 from protocol import mavlink as mav
 from protocol.autopilot_modes import MAV_LANDED_STATE_IN_AIR, MAV_LANDED_STATE_ON_GROUND
 from simhost.vehicle.messages import CAPABILITIES
+from simhost.vehicle.params import ParamDef
 
 if TYPE_CHECKING:
     from protocol.mavlink import MavlinkLink
@@ -69,6 +70,8 @@ class Personality(ABC):
     land_mode: ClassVar[str]
     #: COMMAND_ACK.command answering the SET_MODE message (ArduPilot: 11, the message id)
     set_mode_ack_command: ClassVar[int] = mav.MSG_ID_SET_MODE
+    #: the parameter table (:mod:`simhost.vehicle.params`); empty: PARAM_* unanswered
+    parameters: ClassVar[tuple[ParamDef, ...]] = ()
 
     @property
     def initial_custom_mode(self) -> int:
@@ -126,6 +129,11 @@ class Personality(ABC):
 
     def check_arm(self, *, airborne: bool, force: bool) -> int:
         """May the vehicle arm? (the simulated pre-arm checks always pass)"""
+        return mav.MAV_RESULT_ACCEPTED
+
+    def check_takeoff_flying(self) -> int:
+        """The answer to a NAV_TAKEOFF while the vehicle is already flying (default: the normal
+        takeoff rules apply, ACCEPTED here)."""
         return mav.MAV_RESULT_ACCEPTED
 
     @abstractmethod

@@ -51,6 +51,8 @@ from protocol.autopilot_modes import (
     px4_mode_name,
     px4_mode_parts,
 )
+from simhost.vehicle import autoflight
+from simhost.vehicle.params import PX4_PARAMS, ParamDef
 from simhost.vehicle.personality import Personality, PrepareStep, finite_altitude
 
 if TYPE_CHECKING:
@@ -61,6 +63,7 @@ _OFFBOARD = PX4_MODES["OFFBOARD"]
 _TAKEOFF = PX4_MODES["AUTO.TAKEOFF"]
 _LOITER = PX4_MODES["AUTO.LOITER"]
 _LAND = PX4_MODES["AUTO.LAND"]
+_RTL = PX4_MODES["AUTO.RTL"]
 _MISSION = PX4_MODES["AUTO.MISSION"]
 _READY = PX4_MODES["AUTO.READY"]  # reported, never selectable ("Unsupported auto mode")
 _MANUAL_INPUT = frozenset(
@@ -89,8 +92,13 @@ class PX4(Personality):
         mav.MSG_ID_ATTITUDE: 15.0,
         mav.MSG_ID_HOME_POSITION: 0.5,
         mav.MSG_ID_POSITION_TARGET_LOCAL_NED: 1.5,
+        mav.MSG_ID_GPS_RAW_INT: 1.0,
+        mav.MSG_ID_VFR_HUD: 4.0,
+        mav.MSG_ID_BATTERY_STATUS: 0.5,
+        mav.MSG_ID_SYSTEM_TIME: 1.0,
     }
     data_stream_groups: ClassVar[dict[int, tuple[int, ...]]] = {}  # PX4 ignores them
+    parameters: ClassVar[tuple[ParamDef, ...]] = PX4_PARAMS
     flight_sw_version: ClassVar[int] = 0x010E00FF  # 1.14.0, FIRMWARE_VERSION_TYPE_OFFICIAL
     offboard_mode: ClassVar[str] = "OFFBOARD"
     hold_mode: ClassVar[str] = "AUTO.LOITER"
@@ -223,6 +231,11 @@ class PX4(Personality):
 
     def on_tick(self, v: SimVehicle, now_s: float) -> None:
         mode = v.custom_mode
+        if mode in (_RTL, _LAND):  # fly them (simhost.vehicle.autoflight)
+            kind = autoflight.RTL if mode == _RTL else autoflight.LAND
+            autoflight.step(v, kind, now_s, autoflight.px4_profile(v))
+        elif "af_kind" in v.autopilot_state:
+            autoflight.stop(v)
         if mode == _TAKEOFF and v.arrived:
             v.enter_mode_locked(_LOITER)
         elif mode == _OFFBOARD:

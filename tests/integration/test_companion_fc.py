@@ -86,14 +86,22 @@ def test_started_before_takeoff_holds_the_settled_altitude(
     assert fc.current_target == (1.0, 2.0, -10.0) and v.target_ned == (1.0, 2.0, -10.0)
 
 
-def test_a_ground_stations_stream_request_is_undone_within_a_second(
-    kinematic: tuple[Fleet, mav.MavlinkLink, FlightController],
-) -> None:
-    _, gcs, fc = kinematic
+def _lpn_times(link: mav.MavlinkLink) -> list[float]:
     times: list[float] = []
-    fc.link.add_listener(
+    link.add_listener(
         lambda m: times.append(time.monotonic()) if m.get_type() == "LOCAL_POSITION_NED" else None
     )
+    return times
+
+
+def test_a_ground_stations_stream_request_leaves_the_companions_rates(
+    kinematic: tuple[Fleet, mav.MavlinkLink, FlightController],
+) -> None:
+    """Stream rates are per connection (as ArduPilot's per-channel SRn_ rates): a GCS stopping
+    the POSITION group stops its own LOCAL_POSITION_NED, never the companion's 10 Hz."""
+    _, gcs, fc = kinematic
+    times = _lpn_times(fc.link)
+    gcs_times = _lpn_times(gcs)
     stop = threading.Event()
     worker = _ticker(fc.watch_streams, stop)  # as the daemon's worker does every tick
     try:
@@ -109,7 +117,32 @@ def test_a_ground_stations_stream_request_is_undone_within_a_second(
         worker.join(1.0)
     after = [t for t in times if t > t0]
     gaps = [b - a for a, b in zip([t0, *after], after, strict=False)]
-    assert max(gaps) < 1.0, max(gaps)  # stopped, noticed and asked for again within 1 s
+    assert max(gaps) < 0.2, max(gaps)  # kept: no outage at all
+    assert len([t for t in after if t > t0 + 1.0]) >= 8  # 10 Hz throughout
+    assert fc.counters.get("stream_rerequests", 0) == 0  # nothing to undo
+    assert not [t for t in gcs_times if t > t0 + 0.5]  # the GCS's own stream did stop
+
+
+def test_a_stream_stop_on_the_companions_own_link_is_undone_within_a_second(
+    kinematic: tuple[Fleet, mav.MavlinkLink, FlightController],
+) -> None:
+    _, _, fc = kinematic
+    times = _lpn_times(fc.link)
+    stop = threading.Event()
+    worker = _ticker(fc.watch_streams, stop)
+    try:
+        time.sleep(1.5)
+        st = fc.link.state
+        assert st is not None
+        t0 = time.monotonic()
+        fc.link.send_bytes(fc.link.encoder.request_data_stream(st.sysid, st.compid, 6, 0, False))
+        time.sleep(2.0)
+    finally:
+        stop.set()
+        worker.join(1.0)
+    after = [t for t in times if t > t0]
+    gaps = [b - a for a, b in zip([t0, *after], after, strict=False)]
+    assert 0.2 < max(gaps) < 1.0, max(gaps)  # stopped, noticed and asked for again within 1 s
     assert len([t for t in after if t > t0 + 1.0]) >= 8  # back at 10 Hz in the second second
     assert fc.counters["stream_rerequests"] >= 1
 

@@ -334,8 +334,11 @@ def test_ground_station_view_over_udp() -> None:
     try:
         parser = mav.FrameParser()
         seen: set[tuple[int, str]] = set()
+        want = {
+            (s, t) for s in (1, 2, 3) for t in ("HEARTBEAT", "GLOBAL_POSITION_INT", "GPS_RAW_INT")
+        }
         deadline = time.monotonic() + 3.0
-        while time.monotonic() < deadline and len(seen) < 6:
+        while time.monotonic() < deadline and not want <= seen:
             try:
                 data = udp.recv(65535)
             except TimeoutError:
@@ -343,8 +346,9 @@ def test_ground_station_view_over_udp() -> None:
             for m in parser.feed(data):
                 if not isinstance(m, mav.BadPacket):
                     seen.add((m.get_srcSystem(), m.get_type()))
-        assert {(s, t) for s in (1, 2, 3) for t in ("HEARTBEAT", "GLOBAL_POSITION_INT")} <= seen
-        assert not {t for _, t in seen} - {"HEARTBEAT", "GLOBAL_POSITION_INT"}
+        # every vehicle, the full telemetry of a client (the endpoint is two-way: see
+        # tests/integration/test_gcs_udp.py)
+        assert want <= seen
     finally:
         f.close()
         udp.close()
