@@ -30,8 +30,10 @@ import numpy as np
 from protocol import mavlink as mav
 from protocol.formation_cli import add_formation_arguments, formation_from_args
 from protocol.geometry import Formation
+from protocol.ids import AUTOPILOT_COMPID, COMPANION_COMPID, drone_of_sysid
 
 SETPOINT = "SET_POSITION_TARGET_LOCAL_NED"
+_IGNORE_POSITION, _IGNORE_VELOCITY = 0x0007, 0x0038  # type_mask bits
 
 
 class InspectError(Exception):
@@ -234,30 +236,70 @@ def load_origins(path: str, formation: Formation) -> Origins:
     return Origins(origins, desired, path)
 
 
+def sender_label(sysid: int, compid: int) -> str:
+    """Who sent a message: ``FYkk`` for drone k's companion (sysid k + 1, compid 191) or its
+    autopilot (compid 1), ``GCS sysid:compid`` for anything else (ground stations, tools)."""
+    drone = drone_of_sysid(sysid)
+    if drone is not None and compid in (COMPANION_COMPID, AUTOPILOT_COMPID):
+        return f"FY{drone:02d}"
+    return f"GCS {sysid}:{compid}"
+
+
+def setpoint_uses(msg: Any) -> tuple[bool, bool]:
+    """(position used, velocity used) by a SET_POSITION_TARGET_LOCAL_NED's type_mask."""
+    mask = int(msg.type_mask)
+    return (mask & _IGNORE_POSITION) != _IGNORE_POSITION, (
+        mask & _IGNORE_VELOCITY
+    ) != _IGNORE_VELOCITY
+
+
+def _setpoint_text(msg: Any) -> str:
+    pos, vel = setpoint_uses(msg)
+    parts = []
+    if pos:
+        parts.append(f"({float(msg.x):.6f}, {float(msg.y):.6f}, {float(msg.z):.3f})")
+    if vel:
+        parts.append(f"vel ({float(msg.vx):.3f}, {float(msg.vy):.3f}, {float(msg.vz):.3f}) m/s")
+    return " ".join(parts) if parts else "(nothing used)"
+
+
 def targets_table(records: Sequence[Record], origins: Origins | None) -> str:
-    """Per drone (sysid - 1): setpoints, distinct targets, the last target and its distance
-    from the drone's desired place (needs origins: vehicle-local NED -> formation frame)."""
-    per: dict[int, list[Record]] = {}
+    """Per sender and target vehicle: setpoints, distinct position targets, the last target
+    (a velocity-only setpoint printed as a velocity) and, for position targets, the distance
+    from the target drone's desired place (needs origins: vehicle-local NED -> formation
+    frame). A companion's rows are named by its drone (FYkk), anyone else's by ``GCS
+    sysid:compid -> FYkk``."""
+    per: dict[tuple[int, int, int], list[Record]] = {}
     for r in records:
         if r.type == SETPOINT:
-            per.setdefault(r.sysid, []).append(r)
+            target = int(r.msg.target_system) or r.sysid
+            per.setdefault((r.sysid, r.compid, target), []).append(r)
     if not per:
         return f"no {SETPOINT} messages"
     rows = []
-    for sysid, recs in sorted(per.items()):
-        drone = sysid - 1
-        targets = [(float(r.msg.x), float(r.msg.y), float(r.msg.z)) for r in recs]
+    for (sysid, compid, target), recs in sorted(per.items()):
+        drone = drone_of_sysid(target)
+        sender = sender_label(sysid, compid)
+        name = (
+            sender if drone is None or sender == f"FY{drone:02d}" else f"{sender} -> FY{drone:02d}"
+        )
+        positions = [r for r in recs if setpoint_uses(r.msg)[0]]
+        targets = [(float(r.msg.x), float(r.msg.y), float(r.msg.z)) for r in positions]
         finite = [t for t in targets if all(math.isfinite(v) for v in t)]
-        last = targets[-1]
         row: list[object] = [
-            f"FY{drone:02d}",
+            name,
             sysid,
             len(recs),
             len(set(targets)),
             len(targets) - len(finite),
-            f"({last[0]:.6f}, {last[1]:.6f}, {last[2]:.3f})",
+            _setpoint_text(recs[-1].msg),
         ]
-        if origins is not None and drone in origins.origin_xy and drone in origins.desired_xy:
+        if (
+            origins is not None
+            and drone is not None
+            and drone in origins.origin_xy
+            and drone in origins.desired_xy
+        ):
             o = origins.origin_xy[drone]
             d = origins.desired_xy[drone]
 
@@ -282,7 +324,7 @@ def targets_table(records: Sequence[Record], origins: Origins | None) -> str:
         if origins is not None
         else "distances unknown: pass --origins FILE.json (the mission report's start positions)"
     )
-    return f"{SETPOINT} per drone; {note}\n" + _table(headers, rows)
+    return f"{SETPOINT} per sender; {note}\n" + _table(headers, rows)
 
 
 # -------------------------------------------------------------------------------------- main

@@ -45,7 +45,7 @@ from companion.explore import get_explore_mode
 from protocol import keys
 from protocol.errors import ProtocolError
 from protocol.geometry import Formation
-from protocol.ids import GCS_COMPID, GCS_SYSID, sysid_of
+from protocol.ids import GCS_SYSID, gcs_compid_of, sysid_of
 from protocol.messages import CompanionStatus, RoundAnnouncement, decode, encode
 from simhost.events import EventLog
 from simhost.report import max_distance_m
@@ -446,7 +446,7 @@ class Conductor:
             link = MavlinkLink(
                 url,
                 source_system=GCS_SYSID,
-                source_component=GCS_COMPID,
+                source_component=gcs_compid_of(k),  # one sequence per link (mavloss)
                 target_system=sysid_of(k),
                 signing_key=signing_key,
                 is_gcs=True,
