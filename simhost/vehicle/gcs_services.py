@@ -63,6 +63,32 @@ def global_to_local_ned(
     return (y - float(v.origin_xy[1]), x - float(v.origin_xy[0]), down)
 
 
+_FTP_NAK, _FTP_ERR_UNKNOWN_COMMAND = 129, 7
+
+
+def ftp_nak(encoder: Any, msg: Any) -> bytes:
+    """MAVLink FTP is not simulated: every request is NAKed (UnknownCommand), so a GCS falls
+    back at once (MAVProxy's ``param fetch`` tries FTP first, then PARAM_REQUEST_LIST)."""
+    req = bytes(msg.payload)
+    seq = int.from_bytes(req[0:2], "little")
+    payload = bytearray(251)
+    payload[0:2] = ((seq + 1) & 0xFFFF).to_bytes(2, "little")
+    payload[2] = req[2]  # session
+    payload[3] = _FTP_NAK
+    payload[4] = 1  # size
+    payload[5] = req[3]  # the request's opcode
+    payload[12] = _FTP_ERR_UNKNOWN_COMMAND
+    return bytes(
+        encoder.pack(
+            "file_transfer_protocol",
+            target_network=0,
+            target_system=msg.get_srcSystem(),
+            target_component=msg.get_srcComponent(),
+            payload=list(payload),
+        )
+    )
+
+
 class GcsServices:
     """See the module docstring. ``reply(cid, packet)`` answers one client, ``broadcast(packet)``
     sends to every client."""
@@ -113,6 +139,9 @@ class GcsServices:
         if mid == mav.MSG_ID_PING:
             if int(msg.target_system) == 0:
                 self._reply(cid, telemetry.ping_answer(self.encoder, msg))
+            return True
+        if mid == mav.MSG_ID_FILE_TRANSFER_PROTOCOL:
+            self._reply(cid, ftp_nak(self.encoder, msg))
             return True
         if mid == mav.MSG_ID_SET_POSITION_TARGET_GLOBAL_INT:
             self._global_target(msg, now_s)

@@ -42,7 +42,11 @@ class VehicleMessages:
         return self.encoder.heartbeat(mav_type, autopilot, base_mode, custom_mode, system_status)
 
     def sys_status(self, *, prearm_ok: bool = True, voltage_mv: int = 12600) -> bytes:
-        health = SENSORS | (mav.SYS_STATUS_PREARM_CHECK if prearm_ok else 0)
+        # the fence is neither present nor enabled (FENCE_ENABLE 0) and healthy (no breach),
+        # as ArduPilot reports it
+        health = (
+            SENSORS | mav.SYS_STATUS_GEOFENCE | (mav.SYS_STATUS_PREARM_CHECK if prearm_ok else 0)
+        )
         present = SENSORS | mav.SYS_STATUS_PREARM_CHECK
         return self.encoder.pack(
             "sys_status",
