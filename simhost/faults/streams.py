@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from protocol import mavlink as mav
+from protocol.ids import COMPANION_COMPID
 from simhost.evidence import live_equals_plan
 from simhost.faults.base import Evidence, Fault, FaultContext, FaultSpecError, RowKind
 from simhost.faults.spec import check_drone_round
@@ -81,12 +82,24 @@ class GcsStreams(Fault):
 
     def __post_init__(self) -> None:
         self._times: list[float] = []
+        self._gcs_times: list[float] = []
         self._collect = threading.Event()
 
     def install(self, ctx: FaultContext) -> None:
         self._times = []
+        self._gcs_times = []
         self._collect.clear()
         sysid = self.uav + 1
+        server = ctx.fleet.servers[self.uav]
+        companion = (sysid, COMPANION_COMPID)
+
+        def on_stream(cid: int, mid: int) -> None:  # on the vehicles' loop thread
+            if (
+                self._collect.is_set()
+                and mid == mav.MSG_ID_LOCAL_POSITION_NED
+                and companion in server.identities_of(cid)
+            ):
+                self._times.append(time.monotonic())
 
         def on_msg(msg: Any) -> None:
             if (
@@ -94,8 +107,9 @@ class GcsStreams(Fault):
                 and msg.get_msgId() == mav.MSG_ID_LOCAL_POSITION_NED
                 and msg.get_srcSystem() == sysid
             ):
-                self._times.append(time.monotonic())
+                self._gcs_times.append(time.monotonic())
 
+        server.stream_listeners.append(on_stream)
         ctx.conductor.gcs_link(self.uav).add_listener(on_msg)
 
     def before_round(self, r: int, ctx: FaultContext) -> None:
@@ -107,6 +121,7 @@ class GcsStreams(Fault):
         companion = ctx.conductor.latest.get(self.uav)
         rerequests0 = int(companion.counters.get("stream_rerequests", 0)) if companion else 0
         self._times = []
+        self._gcs_times = []
         self._collect.set()
         t0, t_unix = time.monotonic(), time.time()
         if self.kind == "stop":
@@ -129,6 +144,7 @@ class GcsStreams(Fault):
         edges = [t0, *times, t_end]
         gaps = [b - a for a, b in itertools.pairwise(edges)]
         late = [t for t in times if t >= t0 + WATCH_S / 2]
+        gcs_late = [t for t in self._gcs_times if t >= t0 + WATCH_S / 2]
         companion = ctx.conductor.latest.get(self.uav)
         rerequests = int(companion.counters.get("stream_rerequests", 0)) if companion else 0
         ctx.record(
@@ -141,6 +157,7 @@ class GcsStreams(Fault):
             max_gap_s=round(max(gaps), 3),
             restored_after_s=restored_after_s(times, t0, t_end),
             rate_after_hz=round(len(late) / (t_end - t0 - WATCH_S / 2), 2),
+            gcs_rate_after_hz=round(len(gcs_late) / (t_end - t0 - WATCH_S / 2), 2),
             companion_rerequests=rerequests - rerequests0,
         )
 
@@ -156,7 +173,7 @@ class GcsStreams(Fault):
         happened = "; ".join(
             f"FY{e['uav']:02d} {e['kind']}: longest gap {e['max_gap_s']} s, stream back after "
             f"{e['restored_after_s']} s ({e['companion_rerequests']} re-requests), "
-            f"{e['rate_after_hz']} Hz after"
+            f"{e['rate_after_hz']} Hz after (the GCS's own link: {e.get('gcs_rate_after_hz')} Hz)"
             for e in evs
         )
         return Evidence(happened, len(evs), 0)

@@ -211,6 +211,10 @@ class VehicleServer:
             or {}
         )
 
+    def identities_of(self, cid: int) -> list[tuple[int, int]]:
+        """The (sysid, compid) pairs seen on client ``cid`` (loop thread: stream listeners)."""
+        return self._routes.identities(cid)
+
     def stream_rates(self, cid: int) -> dict[int, float]:
         """One client's current stream rates (Hz; 0: off)."""
         client = self._clients.get(cid)
