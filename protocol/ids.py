@@ -4,9 +4,10 @@
   SITL numbers instance i as sysid i + 1); its autopilot is component 1, its companion computer
   component 191 (MAV_COMP_ID_ONBOARD_COMPUTER). A ground station is 255/190; the mission's
   ground station (the conductor) has one link per vehicle, each its own MAVLink source with its
-  own sequence counter: link k is 255/``gcs_compid_of(k)`` (190 for FY00), so ``mavloss`` on a
-  mission's tlog sees gap-free sequences (one 255/190 identity with ten counters read as 99 %
-  loss).
+  own sequence counter: link k is 255/``gcs_compid_of(k)`` (189 for FY00, down), so ``mavloss``
+  on a mission's tlog sees gap-free sequences (one 255/190 identity with ten counters read as
+  99 % loss), and a user's QGroundControl or MAVProxy (255/190) on ``--gcs-udp`` is a source of
+  its own.
 * Its simulated vehicle listens on TCP ``vehicle_port(base_port, k) = base_port + 10 k`` (SITL's
   SERIAL0 numbering, 5760 + 10 k by default).
 * FY00 and FY01 (:data:`REFERENCE_IDS`) emit in every round.
@@ -31,10 +32,12 @@ GCS_COMPID = 190  # MAV_COMP_ID_MISSIONPLANNER
 
 
 def gcs_compid_of(k: int) -> int:
-    """Component id of the mission ground station's link to drone ``k``: 190 - k down to 2,
-    then 192 up (never 0 broadcast, 1 autopilot, 191 companion; distinct for every drone)."""
+    """Component id of the mission ground station's link to drone ``k``: 189 - k down to 2,
+    then 192 up to 253 (never 0 broadcast, 1 autopilot, 190 a user's GCS, 191 companion;
+    distinct for every drone)."""
     k = check_drone(k)
-    return GCS_COMPID - k if k <= GCS_COMPID - 2 else COMPANION_COMPID + 1 + k - (GCS_COMPID - 1)
+    top = GCS_COMPID - 1
+    return top - k if k <= top - 2 else COMPANION_COMPID + 1 + k - (top - 1)
 
 
 def check_drone(k: object) -> int:

@@ -231,12 +231,12 @@ class GcsServices:
         """STATUSTEXT packets for what happened since the last call (every tick)."""
         v = self.vehicle
         mode, armed = v.custom_mode, v.armed
-        if armed != self._last_armed:
-            v.say(mav.MAV_SEVERITY_INFO, "Arming motors" if armed else "Disarming motors")
-            self._last_armed = armed
         if mode != self._last_mode:
             v.say(mav.MAV_SEVERITY_INFO, f"Mode {v.mode}")
             self._last_mode = mode
+        if armed != self._last_armed:
+            v.say(mav.MAV_SEVERITY_INFO, "Arming motors" if armed else "Disarming motors")
+            self._last_armed = armed
         lost = v.autopilot_state.get("offboard_lost_at_s")
         if lost is not None and lost != self._last_offboard_loss:
             self._last_offboard_loss = lost

@@ -48,8 +48,7 @@ def mission(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
     seen: set[int] = set()
     param: list[float] = []
     gcs = mav.MavlinkLink(f"udpin:127.0.0.1:{udp_port}", source_system=255,
-                          source_component=190, is_gcs=True, target_system=4,
-                          request_streams=False)  # fmt: skip
+                          source_component=190, is_gcs=True, request_streams=False)  # fmt: skip
 
     def on_msg(m: object) -> None:
         if getattr(m, "get_type", lambda: "")() == "HEARTBEAT" and m.get_srcComponent() == 1:  # type: ignore[attr-defined]
