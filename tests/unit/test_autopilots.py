@@ -204,8 +204,9 @@ def test_arducopter_streams_and_groups() -> None:
     assert p.stream_rates_hz[mav.MSG_ID_HEARTBEAT] == 1.0
     assert p.stream_rates_hz[mav.MSG_ID_POSITION_TARGET_LOCAL_NED] == 0.0
     groups = p.data_stream_groups
-    assert set(groups[0]) == set(groups[2]) | set(groups[6]) | set(groups[10])
+    assert set(groups[0]) == set().union(*(groups[g] for g in (2, 6, 10, 11, 12)))
     assert set(groups[0]) <= set(p.stream_rates_hz)
+    assert mav.MSG_ID_GPS_RAW_INT in groups[2] and groups[11] == (mav.MSG_ID_VFR_HUD,)
 
 
 class _Recorder:
