@@ -5,10 +5,18 @@
 * :mod:`~simhost.vehicle.loop`: :class:`IoLoop`, one selectors thread running any number of
   servers (socket I/O, message streams, kinematic ticks).
 * :mod:`~simhost.vehicle.server`: :class:`VehicleServer`, a MAVLink 2 TCP server for one
-  vehicle (several clients at once; streams to all, acks to the sender).
+  vehicle (several clients at once, each with its own stream rates; acks to the sender).
 * :mod:`~simhost.vehicle.fleet`: :class:`Fleet`, N vehicles on one loop (ten vehicles, one
   thread).
-* :mod:`~simhost.vehicle.messages`: :class:`VehicleMessages`, the vehicle-side message builders.
+* :mod:`~simhost.vehicle.messages`: :class:`VehicleMessages`, the vehicle-side message builders;
+  :mod:`~simhost.vehicle.telemetry`: GPS_RAW_INT, VFR_HUD, BATTERY_STATUS, SYSTEM_TIME,
+  STATUSTEXT, TIMESYNC and PING.
+* what a ground station uses (``docs/gcs.md``): :mod:`~simhost.vehicle.gcs_services`
+  (parameters, missions, global targets, STATUSTEXT events), :mod:`~simhost.vehicle.params`,
+  :mod:`~simhost.vehicle.mission_protocol`, :mod:`~simhost.vehicle.autoflight` (RTL and LAND
+  that fly), :mod:`~simhost.vehicle.commands`, :mod:`~simhost.vehicle.streams` (rates per
+  connection), :mod:`~simhost.vehicle.routing` (ArduPilot's routing between clients),
+  :mod:`~simhost.vehicle.gcs_udp` (the fleet's two-way GCS UDP endpoint).
 * :mod:`~simhost.vehicle.personality` (base), :mod:`~simhost.vehicle.ardupilot`
   (:class:`ArduCopter`), :mod:`~simhost.vehicle.px4` (:class:`PX4`) and
   :mod:`~simhost.vehicle.registry` (``PERSONALITIES``,

@@ -24,6 +24,7 @@ from typing import Any
 from protocol import mavlink as mav
 from protocol.ids import AUTOPILOT_COMPID
 from protocol.mavlink import BadPacket, FrameParser, MavEncoder, SignatureVerifier, TlogWriter
+from simhost.vehicle.commands import run_command
 from simhost.vehicle.gcs_services import GcsServices, uses_velocity
 from simhost.vehicle.gcs_udp import GcsUdpEndpoint
 from simhost.vehicle.kinematics import SimVehicle
@@ -471,45 +472,15 @@ class VehicleServer:
             v.count("messages_ignored")
 
     def _command(self, cid: int, command: int, p: tuple[float, ...]) -> int:
-        v = self.vehicle
-        v.count("commands")
-        if not self.personality.command_params_ok(command, p):
-            return mav.MAV_RESULT_DENIED
-        if command == mav.MAV_CMD_DO_SET_MODE:
-            custom_mode = self.personality.mode_of_command(p)
-            if custom_mode is None:
-                return mav.MAV_RESULT_DENIED
-            return v.set_mode(custom_mode)
-        if command == mav.MAV_CMD_COMPONENT_ARM_DISARM:
-            force = p[1] == mav.ARM_FORCE_MAGIC
-            if p[0] == 1.0:
-                return v.arm(force)
-            if p[0] == 0.0:
-                return v.disarm(force)
-            return mav.MAV_RESULT_DENIED
-        if command == mav.MAV_CMD_NAV_TAKEOFF:
-            return v.takeoff(self.personality.takeoff_altitude_m(p, v.home_alt_amsl_m))
-        if command == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
-            interval_us = p[1]
-            if interval_us == 0:
-                rate: float | None = None
-            elif interval_us < 0:
-                rate = 0.0
-            else:
-                rate = 1e6 / interval_us
-            ok = self._set_rate(cid, int(p[0]), rate)  # this client's rate only
-            return mav.MAV_RESULT_ACCEPTED if ok else mav.MAV_RESULT_FAILED
-        if command == mav.MAV_CMD_REQUEST_MESSAGE:
-            ok = self._emit(int(p[0]), cid)
-            return mav.MAV_RESULT_ACCEPTED if ok else mav.MAV_RESULT_FAILED
-        if command == mav.MAV_CMD_GET_HOME_POSITION:
-            self._emit(mav.MSG_ID_HOME_POSITION, cid)
-            return mav.MAV_RESULT_ACCEPTED
-        if command == mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
-            self._emit(mav.MSG_ID_AUTOPILOT_VERSION, cid)
-            return mav.MAV_RESULT_ACCEPTED
-        v.count("commands_unsupported")
-        return mav.MAV_RESULT_UNSUPPORTED
+        return run_command(self, cid, command, p)
+
+    def set_client_rate(self, cid: int, msg_id: int, rate_hz: float | None) -> bool:
+        """Set one client's rate of a stream (None: the default; 0: stop)."""
+        return self._set_rate(cid, msg_id, rate_hz)
+
+    def emit_to(self, cid: int, msg_id: int) -> bool:
+        """Send one message of the streams' kind to one client now (REQUEST_MESSAGE)."""
+        return self._emit(msg_id, cid)
 
 
 __all__ = ["DEFAULT_GCS_UDP", "VehicleServer"]
