@@ -12,6 +12,7 @@ from typing import Any
 
 import pytest
 
+from protocol.ids import gcs_compid_of
 from tests.support.ports import free_base_port, free_port
 
 pytestmark = pytest.mark.simulation
@@ -74,7 +75,9 @@ def test_inspect_summary_setpoints_match_report(demo: tuple[Path, dict[str, Any]
     assert from_tlog and from_tlog == in_report
     # the ground station and the ten vehicles are all in the summary
     assert {r[0] for r in summary if r[1] == "1"} == {str(k + 1) for k in range(10)}
-    assert any(r[0] == "255" and r[1] == "190" for r in summary)
+    # one row per conductor link: 255/gcs_compid_of(k) (one sequence each, for mavloss)
+    gcs = {int(r[1]) for r in summary if r[0] == "255" and r[2] == "HEARTBEAT"}
+    assert gcs == {gcs_compid_of(k) for k in range(10)}
 
 
 def test_inspect_per_drone_targets_match_final_positions(
