@@ -20,7 +20,7 @@ companion's command line, :func:`write_companion_args`) before it waits for them
 from __future__ import annotations
 
 import contextlib
-import os
+import secrets
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -157,7 +157,10 @@ class Mission:
         from protocol.mavlink import load_signing_key
 
         key_path = self.out / "signing.key"
-        key_path.write_bytes(os.urandom(32))
+        # a passphrase, not raw bytes: the key is its SHA-256 (load_signing_key), as MAVProxy's
+        # ``signing setup PASSPHRASE`` derives it, so a ground station can join (docs/gcs.md)
+        key_path.touch(mode=0o600)
+        key_path.write_text(secrets.token_hex(16) + "\n")
         key_path.chmod(0o600)
         self.signing_key_file = str(key_path)
         self.signing_key = load_signing_key(key_path)

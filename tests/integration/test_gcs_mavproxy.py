@@ -251,3 +251,29 @@ def test_gcs_udp_pymavlink_client_changes_one_vehicles_mode() -> None:
         assert not f[0].armed and not f[1].armed
     finally:
         f.close()
+
+
+def test_mavproxy_joins_a_signed_vehicle_with_the_missions_passphrase(
+    tmp_path: Path, mavproxy: Callable[..., MavProxy]
+) -> None:
+    """``--signing`` writes a passphrase; the key is its SHA-256, as MAVProxy derives it."""
+    key_file = tmp_path / "signing.key"
+    key_file.write_text("4f1c0ffee2b14d2a9e3b6c7d8e9f0a1b\n")  # what the mission writes
+    key = mav.load_signing_key(key_file)
+    passphrase = key_file.read_text().strip()
+    f = Fleet([(0.0, 0.0)], base_port=free_base_port(1), signing_key=key)
+    f.start()
+    try:
+        mp = mavproxy(f.url(0))
+        mp.wait_for(r"online system 1", 10.0)  # the vehicle's signed packets are readable
+        mp.send("mode GUIDED")  # unsigned: refused
+        deadline = time.monotonic() + 5.0
+        while f[0].counters.get("unsigned_rejected", 0) == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert f[0].counters["unsigned_rejected"] > 0 and f[0].mode == "STABILIZE"
+        t0 = mp.send(f"signing key {passphrase}")
+        mp.send("mode GUIDED")
+        mp.wait_for(r"DO_SET_MODE: ACCEPTED", 5.0, since=t0)
+        assert f[0].mode == "GUIDED"
+    finally:
+        f.close()
