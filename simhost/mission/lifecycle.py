@@ -232,6 +232,9 @@ class Mission:
             self.cfg.sensor.model(),
             on_event=self.events,
             onboard=self.cfg.timing.slotted,
+            # a probe is a flight under kinematic dynamics: the companion's query timeout (its
+            # move model's flight time + --probe-timeout-s) bounds the wait, not this one
+            probe_timeout_s=2.0 if self.cfg.fleet.dynamics == "instant" else 60.0,
         )
         self._stack.callback(self.sensor.close)
         self.sensor.start()
@@ -352,7 +355,19 @@ class Mission:
             self.say(
                 f"waiting for {n} companions on {self.zenoh_endpoint} (run {cfg.network.run!r}) ..."
             )
-        missing = conductor.wait_companions(range(n), timeout_s)
+        companions = self.companions
+        spawned = cfg.companions.spawn
+
+        def all_exited() -> bool:
+            return spawned and companions.exit_codes(range(n)) is not None
+
+        missing = conductor.wait_companions(range(n), timeout_s, give_up=all_exited)
+        codes = companions.exit_codes(missing) if spawned and missing else None
+        if codes is not None:
+            raise MissionError(
+                f"companions {missing} exited before they were alive (exit codes "
+                f"{sorted(set(codes.values()))}; see {self.out}/companion-K.log)"
+            )
         if missing:
             raise MissionError(
                 f"companions {missing} not alive after {timeout_s} s (exited children: "
