@@ -36,8 +36,6 @@ _RELATIVE_FRAMES = frozenset(
 )
 _AMSL_FRAMES = frozenset({mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT})
 _VELOCITY_TEXT_EVERY_S = 2.0
-_POSITION_MASK_BITS = 0x1FF
-_POSITION_ONLY = 0x1F8
 
 
 def uses_velocity(type_mask: int) -> bool:
