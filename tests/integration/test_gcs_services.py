@@ -196,7 +196,8 @@ def test_messages_are_routed_between_a_vehicles_clients(gcs: Client, fleet: Flee
         parser = mav.FrameParser()
         seen: set[tuple[int, int, str]] = set()
         deadline = time.monotonic() + 3.0
-        while time.monotonic() < deadline and (2, 191, "HEARTBEAT") not in seen:
+        want = {(2, 191, "HEARTBEAT"), (255, 190, "HEARTBEAT")}  # both at 1 Hz
+        while time.monotonic() < deadline and not want <= seen:
             for m in parser.feed(raw.recv(65536)):
                 if not isinstance(m, mav.BadPacket):
                     seen.add((m.get_srcSystem(), m.get_srcComponent(), m.get_type()))
