@@ -42,7 +42,11 @@ class VehicleMessages:
         return self.encoder.heartbeat(mav_type, autopilot, base_mode, custom_mode, system_status)
 
     def sys_status(self, *, prearm_ok: bool = True, voltage_mv: int = 12600) -> bytes:
-        health = SENSORS | (mav.SYS_STATUS_PREARM_CHECK if prearm_ok else 0)
+        # the fence is neither present nor enabled (FENCE_ENABLE 0) and healthy (no breach),
+        # as ArduPilot reports it
+        health = (
+            SENSORS | mav.SYS_STATUS_GEOFENCE | (mav.SYS_STATUS_PREARM_CHECK if prearm_ok else 0)
+        )
         present = SENSORS | mav.SYS_STATUS_PREARM_CHECK
         return self.encoder.pack(
             "sys_status",
@@ -230,7 +234,9 @@ class VehicleMessages:
             return self.autopilot_version(
                 uid=v.sysid, capabilities=p.capabilities, flight_sw_version=p.flight_sw_version
             )
-        return None
+        from simhost.vehicle import telemetry  # GPS_RAW_INT, VFR_HUD, BATTERY_STATUS, ...
+
+        return telemetry.stream(self.encoder, mid, v)
 
 
 __all__ = ["CAPABILITIES", "SENSORS", "VehicleMessages"]
