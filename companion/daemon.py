@@ -322,6 +322,11 @@ class Companion(StatusReporter, VehicleWatch, FusedRounds):
         try:
             lab = label(obs, ann, cfg.uav, cfg.formation, **self._identify_kw)
         except Ambiguous as exc:
+            if self.fused is not None and mode.name == "predict":
+                lab = self._resolve_fused(ann, obs, exc, start)
+                if lab is not None:
+                    self._run_fused(ann, obs, lab, start, budget)
+                    return
             self.counters["rounds_ambiguous"] += 1
             self.log.warning("round_ambiguous", round=ann.round, why=exc.why)
             self._report_round(

@@ -25,6 +25,7 @@ from companion.estimation import (
     initial_estimate_at_desired,
     initial_network_state,
 )
+from companion.estimation.labelling import agreed_labels, relabel, resolve_labelling
 from companion.estimation.receiver import NoiseModel, ReceiverStep, receiver_round
 from protocol.geometry import Formation
 from protocol.messages import Bearing
@@ -72,6 +73,36 @@ class FusedNavigator:
                 self._advanced_through = r
         for r in [r for r in self._emitters if r <= self._advanced_through]:
             del self._emitters[r]  # too late: the model has moved past it
+
+    def resolve(
+        self,
+        round_index: int,
+        snapshots: Sequence[Sequence[Bearing]],
+        candidates: Sequence[Mapping[int, int]],
+        local_xy: Sequence[float],
+    ) -> tuple[dict[int, int], str] | None:
+        """An ambiguous identification of round ``round_index`` told apart with the fused prior
+        (:func:`companion.estimation.labelling.resolve_labelling`): ``(labels, "fused prior")``;
+        else the labels every candidate agrees on, ``(labels, "agreed")``; else None (hold).
+        ``candidates`` are complete labellings (track -> emitter, FY00 and FY01 included)."""
+        if not candidates:
+            return None
+        self.catch_up(round_index)
+        by_track = [{b.track: b.bearing_rad for b in snap} for snap in snapshots]
+        local = np.asarray(local_xy, dtype=float).reshape(2)
+        pick = resolve_labelling(
+            self.estimate,
+            [relabel(by_track, c, local) for c in candidates],
+            self.network,
+            self.uav,
+            self.estimator,
+        )
+        if pick is not None:
+            return dict(candidates[pick]), "fused prior"
+        agreed = agreed_labels(candidates)
+        if not set(agreed.values()) - set(self.formation.references):
+            return None
+        return agreed, "agreed"
 
     def receive(
         self,

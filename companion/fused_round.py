@@ -13,8 +13,10 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from companion.fused import FusedNavigator, labelled_snapshots
-from companion.perceive import Labelled, PerceptionError
+from companion.perceive import Ambiguous, Labelled, PerceptionError
 from companion.round_logic import RefusedTarget, check_target, local_xy_of_ned
 from companion.slots import SlotExpired
 from companion.status_report import _cov_rows
@@ -74,6 +76,33 @@ class FusedRounds:
             self.log.warning("position_not_fresh", using="held target")
             return start
         return fresh
+
+    def _resolve_fused(
+        self,
+        ann: RoundAnnouncement,
+        obs: BearingObservation,
+        exc: Ambiguous,
+        start: tuple[float, float],
+    ) -> Labelled | None:
+        """An ambiguous identification settled by the fused prior, or only its agreed labels
+        (:meth:`companion.fused.FusedNavigator.resolve`); None: hold."""
+        fused = self.fused
+        assert fused is not None
+        named = {b.track: b.emitter for b in obs.bearings if b.emitter is not None}
+        cands = [{**named, **c} for c in exc.candidates]
+        got = fused.resolve(ann.round, obs.snapshots, cands, self._snapshot_local_xy(start))
+        if got is None:
+            return None
+        labels, how = got
+        record = {
+            "method": exc.details.get("method"),
+            "status": "identified" if how == "fused prior" else "partial",
+            "resolved_by": how,
+            "candidates_fitting": len(cands),
+            "labels": {str(t): e for t, e in sorted(labels.items())},
+        }
+        self.log.info("round_resolved", round=ann.round, how=how, labels=record["labels"])
+        return Labelled((), np.zeros(0), labels, {}, record)
 
     def _run_fused(
         self,

@@ -49,9 +49,13 @@ class PerceptionError(ValueError):
 class Ambiguous(ValueError):
     """The round's emitters cannot be identified unambiguously; ``details`` says why."""
 
-    def __init__(self, why: str, details: dict[str, Any]) -> None:
+    def __init__(
+        self, why: str, details: dict[str, Any], candidates: tuple[dict[int, int], ...] = ()
+    ) -> None:
         self.why = why
         self.details = details
+        #: the labellings (track -> emitter) that still fit, each with only allowed emitters
+        self.candidates = candidates
         super().__init__(why)
 
 
@@ -181,7 +185,9 @@ def identify_tracks(
             record["resolved_by"] = "announcement"
             record["labels"] = {str(t): k for t, k in sorted(fits[0].items())}
             return fits[0], record
-        raise Ambiguous(f"{ident.reason}; {len(fits)} of them fit the announced emitters", record)
+        raise Ambiguous(
+            f"{ident.reason}; {len(fits)} of them fit the announced emitters", record, tuple(fits)
+        )
     raise Ambiguous(ident.reason or "no labelling fits", record)
 
 

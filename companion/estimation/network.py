@@ -189,12 +189,15 @@ def advance_covariances(
     emitter_mask: BoolArray,
     model: NetworkModel,
     desired_xy: FloatArray | None = None,
+    receiver_mask: BoolArray | None = None,
 ) -> tuple[FloatArray, BoolArray]:
     """One round for C schedules at once (module docstring).
 
     ``cov`` (C, 2M, 2M) before the round; ``emitter_idx``/``emitter_mask`` (C, E) the round's
     emitters of each schedule. Returns ``(cov after (C, 2M, 2M), receivers (C, N))``: the
-    receivers are the circle drones that do not emit, in rounds with at least two emitters.
+    receivers are the circle drones that do not emit, in rounds with at least two emitters,
+    and, with ``receiver_mask`` (C, N), only those it marks (the others are modelled as holding:
+    their errors unchanged; see :func:`advance_network`).
     """
     f = model.formation
     des = f.all_desired_xy() if desired_xy is None else desired_xy
@@ -210,6 +213,8 @@ def advance_covariances(
     emits[rows[emitter_mask], emitter_idx[emitter_mask]] = True
     recv = ~emits & (np.sum(emitter_mask, axis=1) >= 2)[:, None]
     recv[:, :n_ref] = False
+    if receiver_mask is not None:
+        recv &= np.asarray(receiver_mask, dtype=bool)
     if not np.any(recv):
         return out, recv
     # augmented error vector z = [e (2M), h (2E)]; T_k maps z to eps_k = [e_k, e_J - h_J]
@@ -307,11 +312,25 @@ def difference_model(
     return h, r_cov
 
 
-def advance_network(state: NetworkState, emitters: Iterable[int], round_index: int) -> NetworkState:
-    """The model after round ``round_index`` with ``emitters`` (every other drone receives)."""
+def advance_network(
+    state: NetworkState,
+    emitters: Iterable[int],
+    round_index: int,
+    receivers: Iterable[int] | None = None,
+) -> NetworkState:
+    """The model after round ``round_index`` with ``emitters``: every other drone receives, or,
+    with ``receivers``, only those (the others held: a drone whose identification was
+    ambiguous fuses nothing and stays where it was, so its error is unchanged; with withheld
+    emitter numbers a companion knows only that it fused itself, docs/noise.md "Live
+    missions")."""
     model = state.model
-    idx, mask = emitter_arrays([list(emitters)], model.formation.n_drones)
-    cov, recv = advance_covariances(state.cov[None], idx, mask, model)
+    n = model.formation.n_drones
+    idx, mask = emitter_arrays([list(emitters)], n)
+    rmask = None
+    if receivers is not None:
+        rmask = np.zeros((1, n), dtype=bool)
+        rmask[0, [int(k) for k in receivers]] = True
+    cov, recv = advance_covariances(state.cov[None], idx, mask, model, receiver_mask=rmask)
     epochs = tuple(int(round_index) if recv[0, k] else ep for k, ep in enumerate(state.epochs))
     return NetworkState(model, cov[0], epochs, state.rounds + 1)
 
