@@ -13,7 +13,7 @@ the identifications made and right.
 
 Cases: ``k1`` 0.1 deg; ``k10`` 0.1 deg, 10 snapshots; ``s1`` 1 deg; ``nees`` 0.5 deg; ``hover``
 0.1 deg with ``--hover-error-m 0.05``; ``s2`` 2 deg; ``s2h`` 2 deg with ``--hide-emitter-ids``
-(identification under noise); ``probe``
+(identification under noise); ``s05h``, ``s1h`` the same at 0.5 and 1 deg; ``probe``
 probe mode at 0.1 deg. ``quick`` = k1, k10. Each mission gets its own ports (so ``--jobs 2``
 can run two at once).
 """
@@ -61,6 +61,18 @@ CASES = (
         "2°, K=1, withheld ids",
         ("--noise-deg", "2", "--hide-emitter-ids"),
         "identification never wrong (ambiguous: hold)",
+    ),
+    Case(
+        "s05h",
+        "0.5°, K=1, withheld ids",
+        ("--noise-deg", "0.5", "--hide-emitter-ids"),
+        "no worse than before the fused-prior identification",
+    ),
+    Case(
+        "s1h",
+        "1°, K=1, withheld ids",
+        ("--noise-deg", "1", "--hide-emitter-ids"),
+        "no worse than before the fused-prior identification",
     ),
     Case("probe", "probe, 0.1°", ("--explore", "probe", "--noise-deg", "0.1"), "reported"),
 )

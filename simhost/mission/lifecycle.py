@@ -141,7 +141,9 @@ class Mission:
     def _make_plan(self) -> MissionPlan:
         cfg = self.cfg
         t = time.monotonic()
-        plan = make_plan(cfg.plan, cfg.formation, cfg.noise_spec())
+        plan = make_plan(
+            cfg.plan, cfg.formation, cfg.noise_spec(), hide_emitter_ids=cfg.sensor.hide_emitter_ids
+        )
         self.timings["plan_s"] = time.monotonic() - t
         self.say(
             f"planned {len(plan.schedule)} rounds ({plan.info['algorithm']}, {cfg.plan.explore}) "

@@ -37,14 +37,20 @@ def load_schedule(path: str | Path) -> list[tuple[int, ...]]:
 
 
 def make_plan(
-    cfg: PlanConfig, formation: Formation = PAPER_FORMATION, noise: Any = None
+    cfg: PlanConfig,
+    formation: Formation = PAPER_FORMATION,
+    noise: Any = None,
+    hide_emitter_ids: bool = False,
 ) -> MissionPlan:
     """Start positions, the schedule (planned or loaded) and the float32-transport prediction.
 
     ``noise`` (a :class:`simhost.planner.noise_plan.NoiseSpec`): plan as ``emcon-simhost plan
     --noise-deg`` does (the noise-aware schedule, the seeded noisy prediction; its ``"noise"``
     record in ``info["noise"]``); a loaded schedule is predicted with the same seeded noisy
-    simulation (predict) or noise-free (other modes)."""
+    simulation (predict) or noise-free (other modes). With ``hide_emitter_ids`` a noisy predict
+    mission's trajectory is :func:`simhost.planner.noisy_identify.simulate_identifying_mission`'s
+    (the companions identify, hold or resolve as live; ``info["noise"]`` stays the record of
+    the numbers-given prediction the schedule was chosen on)."""
     from companion.peje.params import SearchParams
     from simhost.planner import GAConfig, plan, simulate_mission, start_positions
     from simhost.planner.plan import DEFAULT_GA_STEP_M, search_params_for
@@ -97,5 +103,21 @@ def make_plan(
         info["fitness_history"] = list(result.best_fitness)
         info["planner_elapsed_s"] = result.elapsed_s
         info["planned_max_error_m"] = result.max_error_m
+    if noise is not None and hide_emitter_ids and cfg.explore == "predict":
+        from simhost.planner.noisy_identify import simulate_identifying_mission
+
+        seed = cfg.seed if noise.sensor_seed is None else noise.sensor_seed
+        ident = simulate_identifying_mission(
+            start, schedule, noise.mission_config(formation, True), seed
+        )
+        predicted = ident.mission.positions_xy
+        info["noise_prediction"] = "simulate_identifying_mission"
+        info["identifying_prediction"] = {
+            "right": ident.right,
+            "wrong": ident.wrong,
+            "ambiguous": ident.ambiguous,
+            "resolved_by_prior": ident.resolved,
+            "agreed_labels_only": ident.partial,
+        }
     info["search_params"] = dataclasses.asdict(search)
     return MissionPlan(start, list(schedule), np.asarray(predicted), info)
