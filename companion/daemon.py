@@ -133,6 +133,11 @@ class Companion(StatusReporter, VehicleWatch, FusedRounds):
         self.fused = (  # noisy bearings: predict rounds run the fused estimator
             None if cfg.noise is None else FusedNavigator(cfg.noise, cfg.formation, cfg.uav)
         )
+        if self.fused is not None:
+            # the identifiers need scipy (~1.3 s to import on a loaded core): import it now, not
+            # in the first round with withheld numbers, where ten companions importing it at
+            # once made that round late (measured: 11 s at 1 degree, round timeout 10 s)
+            from companion.localization import identify_by_consistency  # noqa: F401
         self._slotted = None
         if slotted:
             from companion.slotted import SlottedRunner
