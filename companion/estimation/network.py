@@ -36,7 +36,10 @@ noise-aware schedule fitness (``simhost.planner.noise_fitness``) cheap.
 
 Not modelled: a drone that holds instead of moving (the control deadband), or rejects a round; a
 drone's estimator widens its own prior when its own covariance says it knows less than the model
-(a rejected round, a reset).
+(a rejected round, a reset). A drone that held an ambiguous identification (withheld emitter
+numbers) can be left out of a round (:func:`advance_network` ``receivers``); the companions do
+not (measured in docs/noise.md, "Running it in a companion": with the fused-prior resolution
+three in four such rounds are identified, and counting every drone converges better).
 """
 
 from __future__ import annotations
