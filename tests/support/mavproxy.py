@@ -3,7 +3,7 @@
 What works headless with MAVProxy 1.8.75: ``mavproxy.py --master URL --nodtr`` with stdin a
 pipe reads one command per line (``param fetch``, ``mode RTL``, ``vehicle 2`` ...) and prints
 its console to stdout; ``--non-interactive`` ignores stdin (only ``--cmd`` runs). MAVProxy does
-not always exit on SIGTERM within seconds, so :meth:`MavProxy.close` kills it after 3 s. It
+not always exit on SIGTERM within seconds, so :meth:`MavProxy.close` kills it after 0.5 s. It
 writes ``mav.tlog`` and ``mav.parm`` into its working directory (a test's tmp dir).
 """
 
@@ -81,7 +81,7 @@ class MavProxy:
         if self.proc.poll() is None:
             self.proc.terminate()
             try:
-                self.proc.wait(3.0)
+                self.proc.wait(0.5)
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait(5.0)
