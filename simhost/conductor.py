@@ -439,9 +439,10 @@ class Conductor:
             self.events.log("round_receiver_absent", round=plan.round, uav=k)
         for k in late:
             self.events.log("round_report_missing", round=plan.round, uav=k)
-        # Wait for each reported target to be reached (kinematic dynamics take time).
+        # Wait for each reported target to be reached (kinematic dynamics take time); not for
+        # a vehicle its companion does not command (failsafe: RTL flies it home, a pilot's mode)
         for k, st in reports.items():
-            if st.target_ned is not None:
+            if st.target_ned is not None and st.state not in NOT_READY_STATES:
                 left = max(0.0, deadline - self._clock())
                 if not self.vehicles[k].wait_for_target(tuple(st.target_ned), max(left, 0.5)):
                     self.events.log("target_not_reached", round=plan.round, uav=k)
