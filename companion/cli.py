@@ -17,8 +17,16 @@ leaves the drone; docs/protocol.md "Timings")::
 ``--n-circle`` are circle aliases) must be the mission's: ``emcon-simhost mission`` passes
 ``protocol.formation_spec.formation_spec(f)``.
 
-Stops on SIGINT/SIGTERM within 2 s (sessions closed). Logs one JSON object per line on stderr.
-Exit codes: 0 stopped by signal, 2 bad arguments, 1 start-up failure.
+A flight controller on a serial port (``--mavlink serial:/dev/ttyAMA0:921600``; any device
+path, e.g. ``/dev/serial/by-id/...``): a device that disappears is reopened with back-off,
+counted and logged. ``--config FILE.toml`` takes every long option from a file (the command
+line overrides it; :mod:`companion.config_file`, ``docs/companion.example.toml``).
+``emcon-companion check [the same options]`` is the preflight (:mod:`companion.preflight`).
+
+Stops on SIGINT/SIGTERM within 2 s (the setpoint stream stops, sessions closed). Logs one JSON
+object per line on stderr (``--log-to stdout`` for journald). Exit codes: 0 stopped by signal,
+2 bad arguments (a bad config file, an unknown key, a missing serial device), 1 start-up
+failure.
 """
 
 from __future__ import annotations
@@ -34,6 +42,7 @@ from pathlib import Path
 from companion.autopilot import AUTO, AUTOPILOTS, DEFAULT_AUTOPILOT, get_autopilot
 from companion.autopilot.altitude import DEFAULT_MIN_ALTITUDE_M
 from companion.clock import Clock, OffsetClock
+from companion.config_file import name_key, parse_with_config
 from companion.daemon import TIMINGS, Companion, CompanionConfig
 from companion.estimation.receiver import NoiseModel
 from companion.explore import explore_mode_names
@@ -43,7 +52,8 @@ from companion.peje import SearchParams
 from companion.slots import DEFAULT_SETTLE_S, MoveModel
 from protocol.formation_cli import add_formation_arguments, formation_from_args
 from protocol.geometry import Formation
-from protocol.mavlink import load_signing_key
+from protocol.mavlink import LinkUrl, LinkUrlError, load_signing_key
+from protocol.mavlink.serial_link import check_device
 from protocol.messages import MissionBrief
 
 
@@ -75,11 +85,24 @@ def _noise_model(a: argparse.Namespace) -> NoiseModel | None:
     )
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(prog: str = "emcon-companion") -> argparse.ArgumentParser:
     d = SearchParams()
-    p = argparse.ArgumentParser(prog="emcon-companion", description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n")[0])
+    p.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        metavar="FILE.toml",
+        help="take the long options from this TOML file (keys: the option names without "
+        "the dashes); the command line overrides it",
+    )
     p.add_argument("--uav", type=int, required=True, help="this drone's number K (sysid K+1)")
-    p.add_argument("--mavlink", required=True, help="flight controller URL: tcp:H:P or udp:H:P")
+    p.add_argument(
+        "--mavlink",
+        required=True,
+        help="flight controller URL: tcp:H:P, udp:H:P (listen), udpout:H:P or "
+        "serial:DEVICE[:BAUD] (e.g. serial:/dev/ttyAMA0:921600)",
+    )
     p.add_argument(
         "--autopilot",
         choices=(AUTO, *sorted(AUTOPILOTS)),
@@ -183,6 +206,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="chance a signal is missed (what the covariance model counts on)",
     )
     p.add_argument("--log-level", choices=sorted(LEVELS), default="info")
+    p.add_argument(
+        "--log-to",
+        choices=("stderr", "stdout"),
+        default="stderr",
+        help="where the JSON-lines log goes (stdout under systemd: journald) [stderr]",
+    )
     t = p.add_argument_group("silent missions (--timing slotted)")
     t.add_argument(
         "--timing",
@@ -250,7 +279,16 @@ def _mission(
     )
 
 
+def mavlink_url(a: argparse.Namespace) -> LinkUrl:
+    """``--mavlink`` parsed; ValueError naming the option (a bad scheme, host, port, baud)."""
+    try:
+        return LinkUrl.parse(a.mavlink)
+    except LinkUrlError as exc:
+        raise ValueError(f"--mavlink: {exc}") from None
+
+
 def config_from_args(a: argparse.Namespace) -> CompanionConfig:
+    mavlink_url(a)
     if not a.zenoh_connect and a.zenoh_config is None:
         raise ValueError("give --zenoh-connect ENDPOINT or --zenoh-config FILE")
     key = load_signing_key(a.signing_key) if a.signing_key is not None else None
@@ -297,13 +335,23 @@ def config_from_args(a: argparse.Namespace) -> CompanionConfig:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    log = JsonLogger(args.log_level, uav=args.uav, run=args.run)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["check"]:
+        from companion.preflight import main as check_main
+
+        return check_main(argv[1:])
+    args, config_path, from_file = parse_with_config(build_parser(), argv)
+    stream = sys.stdout if args.log_to == "stdout" else sys.stderr
+    log = JsonLogger(args.log_level, stream=stream, uav=args.uav, run=args.run)
     try:
         cfg = config_from_args(args)
+        url = mavlink_url(args)
+        if url.is_serial and (why := check_device(url.device)):
+            raise ValueError(f"--mavlink {args.mavlink}: {why}")
     except (ValueError, OSError) as exc:
-        log.error("bad_arguments", error=str(exc))
-        print(f"emcon-companion: {exc}", file=sys.stderr)
+        msg = name_key(exc, config_path, from_file)
+        log.error("bad_arguments", error=msg)
+        print(f"emcon-companion: {msg}", file=sys.stderr)
         return 2
     stop = threading.Event()
 

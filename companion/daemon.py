@@ -51,6 +51,7 @@ from companion.explore import (
 from companion.fc import FlightController
 from companion.fused import FusedNavigator
 from companion.fused_round import FusedRounds
+from companion.link_watch import LinkWatch
 from companion.logs import JsonLogger
 from companion.perceive import Ambiguous, Labelled, PerceptionError, label
 from companion.round_io import DaemonRoundIO, _Stop
@@ -110,6 +111,7 @@ class Companion(StatusReporter, VehicleWatch, FusedRounds):
             stream_rate_hz=cfg.stream_rate_hz,
             altitude=AltitudeRule(configured_m=cfg.altitude_m, min_altitude_m=cfg.min_altitude_m),
         )
+        self.links = LinkWatch(self.fc.link, self.log, self.counters)
         self._stop = threading.Event()
         self._worker: threading.Thread | None = None
         self._seq = 0

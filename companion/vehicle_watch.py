@@ -8,11 +8,13 @@ import math
 from typing import TYPE_CHECKING, Any
 
 from companion.fc import Readiness
+from companion.link_watch import holds_target
 
 if TYPE_CHECKING:
     from companion.clock import Clock
     from companion.daemon_config import CompanionConfig
     from companion.fc import FlightController
+    from companion.link_watch import LinkWatch
     from companion.logs import JsonLogger
     from protocol.messages import CompanionStatus, RoundAnnouncement
 
@@ -24,6 +26,7 @@ class VehicleWatch:
     log: JsonLogger
     clock: Clock
     fc: FlightController
+    links: LinkWatch
     counters: dict[str, int]
     last_error: str | None
     current_local_xy: tuple[float, float] | None
@@ -58,6 +61,8 @@ class VehicleWatch:
                 rerequests=self.fc.counters_extra["stream_rerequests"],
             )
         r = self.fc.readiness()
+        if self.links.poll() and self._ready:  # a reconnection: read the vehicle again first
+            self._on_not_ready(Readiness("waiting_vehicle", "MAVLink link restored", None), now)
         if r.ready and not self._ready:
             self._on_ready(r)
         elif not r.ready and self._ready:
@@ -133,12 +138,24 @@ class VehicleWatch:
         self._ready_mode = getattr(r.vehicle, "mode", None)
         self._left_note = None
         rate = self.fc.stream_rate_hz
-        if self.fc.current_target is not None and not self._left_guided:
+        target = self.fc.current_target
+        st = r.vehicle
+        held = st is None or st.position_ned is None or target is None
+        held = held or holds_target(st.position_ned, target)  # type: ignore[union-attr, arg-type]
+        if target is not None and not self._left_guided and held:
             # Only the link was lost (a cut, a reconnect): the vehicle stayed armed in GUIDED,
-            # holding the last target; keep it as the current point and stream it again.
+            # holding the last target (seen there again); keep it and stream it again.
             self.fc.link.start_target_stream(rate)
-            self.log.info("vehicle_ready", resumed_target_ned=self.fc.current_target)
+            self.log.info("vehicle_ready", resumed_target_ned=target)
             return
+        if target is not None and not self._left_guided:  # moved meanwhile: the target is stale
+            self.counters["stale_targets_dropped"] = (
+                self.counters.get("stale_targets_dropped", 0) + 1
+            )
+            self.log.warning(
+                "stale_target_dropped", target_ned=target, position_ned=st.position_ned
+            )  # type: ignore[union-attr]
+            self.fc.link.clear_target()
         ap = self.fc.autopilot
         if ap is None or not ap.streams_before_offboard:
             self.fc.link.clear_target()  # else the pre-offboard setpoint keeps streaming

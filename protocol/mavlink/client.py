@@ -1,9 +1,17 @@
 """The client link: a companion computer (compid 191) or a ground station (255/190) talking to
-one vehicle over ``tcp:``/``udp:``.
+one vehicle over ``tcp:``/``udp:`` or a serial port (``serial:DEVICE:BAUD``,
+:mod:`protocol.mavlink.serial_link`).
 
 :class:`MavlinkLink` runs heartbeat and target-stream threads and a reader thread keeping a
 frozen :class:`VehicleState`; COMMAND_LONG helpers wait for COMMAND_ACK; it reconnects by
-itself and signs when given a key (see :mod:`protocol.mavlink.signing` for the policy).
+itself (a serial device that disappeared is reopened with back-off, 0.2 s doubling to 1 s) and
+signs when given a key (see :mod:`protocol.mavlink.signing` for the policy).
+
+When the link is lost, what it knew of the vehicle is stale: the state reads disconnected until
+a heartbeat arrives on the new connection, the position until a new LOCAL_POSITION_NED, and the
+target stream pauses: it streams again only once the user sends a target or restarts the stream
+on the new connection (:attr:`MavlinkLink.generation` counts the connections), so no target from
+before the loss reaches a vehicle whose state has not been read again.
 """
 
 from __future__ import annotations
@@ -32,6 +40,7 @@ from protocol.mavlink.constants import (
     MSG_ID_HEARTBEAT,
     MSG_ID_LOCAL_POSITION_NED,
 )
+from protocol.mavlink.serial_link import SerialPort
 from protocol.mavlink.signing import SignatureVerifier
 from protocol.mavlink.state import InvalidTarget, VehicleState, validate_target
 from protocol.mavlink.url import LinkUrl
@@ -59,6 +68,7 @@ class MavlinkLink(CommandHelpers):
         link_id: int = 0,
         position_interval_us: int = 100_000,
         reconnect_delay_s: float = 0.2,
+        reconnect_max_delay_s: float | None = None,
         request_streams: bool = True,
     ) -> None:
         self.url = LinkUrl.parse(url)
@@ -69,6 +79,10 @@ class MavlinkLink(CommandHelpers):
         self.heartbeat_rate_hz = heartbeat_rate_hz
         self.position_interval_us = position_interval_us
         self.reconnect_delay_s = reconnect_delay_s
+        # back-off between failed opens: serial ports double up to 1 s; sockets keep the delay
+        if reconnect_max_delay_s is None:
+            reconnect_max_delay_s = max(1.0, reconnect_delay_s) if self.url.is_serial else 0.0
+        self.reconnect_max_delay_s = max(reconnect_delay_s, reconnect_max_delay_s)
         self._encoder = MavEncoder(
             source_system, source_component, signing_key=signing_key, link_id=link_id
         )
@@ -78,12 +92,15 @@ class MavlinkLink(CommandHelpers):
         self._ack_cond = threading.Condition()
         self._acks: dict[int, tuple[int, int]] = {}  # command -> (count, result)
         self._counters: dict[str, int] = {}
-        self._sock: socket.socket | None = None
+        self._sock: socket.socket | SerialPort | None = None
         self._udp_peer: tuple[str, int] | None = None
         self._state: VehicleState | None = None
         self._link_up = False
         self._target: tuple[float, float, float] | None = None
         self._stream_rate_hz = 0.0
+        self._generation = 0  # connections opened so far
+        self._stream_generation = 0  # the connection the target stream was (re)started on
+        self._lost_at_s: float | None = None  # when the link was last lost (monotonic)
         self._stop = threading.Event()
         self._wake_tx = threading.Event()
         self._threads: list[threading.Thread] = []
@@ -130,6 +147,25 @@ class MavlinkLink(CommandHelpers):
     @property
     def connected(self) -> bool:
         return self._link_up
+
+    @property
+    def generation(self) -> int:
+        """How many connections (opens of the socket or serial port) the link has made."""
+        return self._generation
+
+    @property
+    def lost_at_monotonic_s(self) -> float | None:
+        """When the link was last lost (``time.monotonic()``), None if never."""
+        return self._lost_at_s
+
+    def _next_generation(self) -> int:
+        """The connection a target set now belongs to: this one, or the next while down."""
+        return self._generation if self._link_up else self._generation + 1
+
+    @property
+    def stream_paused(self) -> bool:
+        """True when a stream is set but paused since a reconnection (see the module doc)."""
+        return self._stream_rate_hz > 0 and self._stream_generation != self._generation
 
     @property
     def signing(self) -> bool:
@@ -192,6 +228,7 @@ class MavlinkLink(CommandHelpers):
             return False
         try:
             if self.url.scheme == "udpin":
+                assert isinstance(sock, socket.socket)
                 if self._udp_peer is None:
                     self._count("send_dropped_no_peer")
                     return False
@@ -244,6 +281,7 @@ class MavlinkLink(CommandHelpers):
             self.last_error = str(exc)
             raise
         self._target = target
+        self._stream_generation = self._next_generation()
         self._send_target(target)
         return target
 
@@ -265,6 +303,7 @@ class MavlinkLink(CommandHelpers):
         if not (math.isfinite(rate_hz) and rate_hz > 0):
             raise ValueError(f"rate_hz must be finite and > 0, got {rate_hz!r}")
         self._stream_rate_hz = rate_hz
+        self._stream_generation = self._next_generation()
         self._wake_tx.set()
 
     def stop_target_stream(self) -> None:
@@ -316,8 +355,10 @@ class MavlinkLink(CommandHelpers):
             with self._state_lock:
                 self._state_lock.notify_all()
 
-    def _open(self) -> socket.socket:
+    def _open(self) -> socket.socket | SerialPort:
         u = self.url
+        if u.is_serial:
+            return SerialPort.open(u.device, u.baud)
         if u.scheme == "tcp":
             sock = socket.create_connection((u.host, u.port), timeout=1.0)
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
@@ -333,15 +374,19 @@ class MavlinkLink(CommandHelpers):
 
     def _io_loop(self) -> None:
         first = True
+        delay = self.reconnect_delay_s
         while not self._stop.is_set():
             try:
                 sock = self._open()
             except OSError as exc:
                 self.last_error = f"connect {self.url}: {exc}"
                 self._count("connect_failures")
-                self._stop.wait(self.reconnect_delay_s)
+                self._stop.wait(delay)
+                delay = min(2 * delay, max(self.reconnect_max_delay_s, self.reconnect_delay_s))
                 continue
+            delay = self.reconnect_delay_s
             parser = FrameParser(self._verifier)
+            self._generation += 1
             self._sock = sock
             self._link_up = True
             if not first:
@@ -355,10 +400,25 @@ class MavlinkLink(CommandHelpers):
                 if self._sock is sock:
                     self._drop_socket()
             if not self._stop.is_set():
+                self._on_lost()
                 self._count("link_lost")
                 self._stop.wait(self.reconnect_delay_s)
 
-    def _read(self, sock: socket.socket, parser: FrameParser) -> None:
+    def _on_lost(self) -> None:
+        """The link is gone: what it knew of the vehicle is stale (see the module doc)."""
+        self._lost_at_s = time.monotonic()
+        with self._state_lock:
+            if self._state is not None:
+                self._state = replace(
+                    self._state,
+                    connected=False,
+                    position_ned=None,
+                    velocity_ned=None,
+                    last_heartbeat_monotonic_s=-math.inf,
+                )
+            self._state_lock.notify_all()
+
+    def _read(self, sock: socket.socket | SerialPort, parser: FrameParser) -> None:
         udp_in = self.url.scheme == "udpin"
         # poll, not select: a simhost with hundreds of vehicles has file descriptors >= 1024,
         # which select() refuses (ValueError), and the link would never read.
@@ -376,6 +436,7 @@ class MavlinkLink(CommandHelpers):
                 continue
             try:
                 if udp_in:
+                    assert isinstance(sock, socket.socket)
                     data, peer = sock.recvfrom(65535)
                     self._udp_peer = peer
                 else:
@@ -383,6 +444,8 @@ class MavlinkLink(CommandHelpers):
             except OSError as exc:
                 self.last_error = f"recv: {exc}"
                 return
+            if data is None:  # a serial port woke up with nothing to read
+                continue
             if not data:
                 self.last_error = "connection closed by peer"
                 return
@@ -492,7 +555,8 @@ class MavlinkLink(CommandHelpers):
             rate = self._stream_rate_hz
             target = self._target
             if rate > 0 and now >= next_tgt:
-                if target is not None and self._link_up:
+                live = self._stream_generation == self._generation
+                if target is not None and self._link_up and live:
                     self._send_target(target)
                     self._count("streamed_setpoints")
                 next_tgt = now + 1.0 / rate

@@ -233,9 +233,25 @@ def test_link_urls() -> None:
     assert mav.LinkUrl.parse("udp:0.0.0.0:14550").scheme == "udpin"
     assert mav.LinkUrl.parse("udpout:10.0.0.2:14550").scheme == "udpout"
     assert mav.LinkUrl.parse("tcp://localhost:5770").port == 5770
-    for bad in ("serial:/dev/ttyS0:57600", "tcp:5760", "tcp:host:notaport", "tcp:h:70000"):
+    for bad in ("tcp:5760", "tcp:host:notaport", "tcp:h:70000", "com3:1"):
         with pytest.raises(mav.LinkUrlError):
             mav.LinkUrl.parse(bad)
+
+
+def test_serial_urls() -> None:
+    u = mav.LinkUrl.parse("serial:/dev/ttyAMA0:921600")
+    assert (u.scheme, u.device, u.baud, u.is_serial) == ("serial", "/dev/ttyAMA0", 921600, True)
+    assert mav.LinkUrl.parse("serial:/dev/ttyUSB0").baud == 921600  # the default
+    assert mav.LinkUrl.parse("serial:/dev/ttyS0:57600").baud == 57600
+    by_path = "/dev/serial/by-path/pci-0000:00:14.0-usb-0:2:1.0-port0"
+    assert mav.LinkUrl.parse(f"serial:{by_path}:115200").device == by_path
+    assert mav.LinkUrl.parse(f"serial:{by_path}").device == by_path
+    with pytest.raises(mav.LinkUrlError, match="baud rate 12345"):
+        mav.LinkUrl.parse("serial:/dev/ttyAMA0:12345")
+    with pytest.raises(mav.LinkUrlError, match="absolute path"):
+        mav.LinkUrl.parse("serial:ttyAMA0:921600")
+    with pytest.raises(mav.LinkUrlError, match="absolute path"):
+        mav.LinkUrl.parse("serial::921600")
 
 
 def test_tlog_round_trip(tmp_path: Path) -> None:

@@ -225,9 +225,12 @@ def test_garbage_bytes_are_counted_without_crash(
     assert gcs.arm() == mav.MAV_RESULT_ACCEPTED  # still serving commands
 
 
-def test_link_cut_and_restored_resumes_streaming(
+def test_link_cut_and_restored_pauses_streaming_until_restarted(
     fleet: Fleet, links: Callable[..., mav.MavlinkLink]
 ) -> None:
+    """After a reconnection the state reads stale until a new heartbeat and the target stream
+    pauses until the user restarts it: no target from before the loss reaches a vehicle whose
+    state was not read again (the companion restarts it once the vehicle is ready)."""
     v = fleet[1]
     gcs = links(1, gcs=True)
     comp = links(1, reconnect_delay_s=0.1)
@@ -246,9 +249,15 @@ def test_link_cut_and_restored_resumes_streaming(
     restored.start()
     try:
         assert wait_for(lambda: comp.counters.get("reconnects", 0) >= 1, 3.0)
-        assert v.wait_for_target(target, 3.0)  # the streamed target came back by itself
+        assert comp.generation == 2 and comp.stream_paused
+        assert comp.wait_vehicle(3.0).connected  # a heartbeat of the new connection
+        assert wait_for(lambda: comp.state is not None and comp.state.position_ned is not None)
+        time.sleep(0.5)
+        assert v.counters["setpoints_received"] == received  # nothing stale went out
+        comp.start_target_stream(10.0)  # the vehicle re-read: the user resumes
+        assert not comp.stream_paused
+        assert v.wait_for_target(target, 3.0)
         assert wait_for(lambda: v.counters["setpoints_received"] >= received + 5, 3.0)
-        assert comp.wait_vehicle(3.0).connected
     finally:
         restored.close()
 
