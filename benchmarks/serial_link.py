@@ -130,6 +130,35 @@ def main() -> int:
             if k.startswith("mavlink") or k.startswith("rounds") or k == "stale_targets_dropped"
         }
         print(f"counters: {json.dumps(counters)}")
+
+        # SIGTERM: the vehicle holds; a restart takes up the mission where the vehicle is
+        c = rig.start_companion(rig.serial_url)
+        rig.wait_ready()
+        last = rig.fly_rounds(1).rounds[-1].target_ned
+        t0 = time.monotonic()
+        code = c.stop()
+        stop_s = time.monotonic() - t0
+        held: list[float] = []
+        modes = set()
+        while time.monotonic() - t0 < 5.0:
+            st = rig.gcs.link.state
+            modes.add(st.mode if st else None)
+            n, e, _ = rig.gcs.position_ned()
+            held.append(distance((n, e), last))
+            time.sleep(0.1)
+        c2 = rig.start_companion(rig.serial_url)
+        t1 = time.monotonic()
+        rig.wait_ready()
+        ready_s = time.monotonic() - t1
+        rest = rig.fly_rounds(2)
+        c2.stop()
+        jump = distance(rest.rounds[0].target_ned, last)
+        print(
+            f"SIGTERM: exit {code} in {stop_s:.2f} s; the next 5 s (x{a.speedup:g} simulated) "
+            f"mode {sorted(m for m in modes if m)}, drift from the last target max "
+            f"{max(held):.3f} m; restart: ready {ready_s:.1f} s, first target {jump:.3f} m from "
+            f"the last one, final error {rest.final_error_m:.4f} m"
+        )
     finally:
         rig.close()
     print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
