@@ -5,6 +5,7 @@ binary or socat (``tests/support/ardusitl.py``)."""
 
 from __future__ import annotations
 
+import signal
 import subprocess
 import sys
 import threading
@@ -191,7 +192,8 @@ def test_pty_pulled_for_3_s_mid_run(airborne: SitlRig) -> None:
     assert st.counters["rounds_not_ready"] >= 1
     assert st.counters.get("mavlink_reconnects", 0) == 1
     assert after.final_error_m < 0.06
-    assert c.stop() == 0
+    assert c.stop(signal.SIGINT) == 0  # SIGINT stops it as cleanly as SIGTERM
+    assert c.events("stopped")
 
 
 @pytest.mark.timeout(120)
