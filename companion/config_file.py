@@ -13,6 +13,7 @@ sit beside its keys. ``docs/companion.example.toml`` is a commented example.
 from __future__ import annotations
 
 import argparse
+import re
 import tomllib
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -181,8 +182,11 @@ def name_key(exc: Exception, path: Path | None, from_file: Mapping[str, str]) ->
     msg = str(exc)
     if path is None:
         return msg
-    for dest, key in from_file.items():
-        if f"--{key}" in msg or key in msg or dest in msg:
+    for key in from_file.values():  # the option named as on the command line first
+        if re.search(rf"--{re.escape(key)}\b(?!-)", msg):
+            return f"{path}: key {key!r}: {msg}"
+    for dest, key in from_file.items():  # then the field name of the configuration
+        if re.search(rf"(?<![\w-])({re.escape(dest)}|{re.escape(key)})(?![\w-])", msg):
             return f"{path}: key {key!r}: {msg}"
     return f"{msg} (with the settings of {path})"
 
