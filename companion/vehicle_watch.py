@@ -139,9 +139,8 @@ class VehicleWatch:
         self._left_note = None
         rate = self.fc.stream_rate_hz
         target = self.fc.current_target
-        st = r.vehicle
-        held = st is None or st.position_ned is None or target is None
-        held = held or holds_target(st.position_ned, target)  # type: ignore[union-attr, arg-type]
+        pos_ned = r.vehicle.position_ned if r.vehicle is not None else None
+        held = target is None or pos_ned is None or holds_target(pos_ned, target)
         if target is not None and not self._left_guided and held:
             # Only the link was lost (a cut, a reconnect): the vehicle stayed armed in GUIDED,
             # holding the last target (seen there again); keep it and stream it again.
@@ -152,9 +151,7 @@ class VehicleWatch:
             self.counters["stale_targets_dropped"] = (
                 self.counters.get("stale_targets_dropped", 0) + 1
             )
-            self.log.warning(
-                "stale_target_dropped", target_ned=target, position_ned=st.position_ned
-            )  # type: ignore[union-attr]
+            self.log.warning("stale_target_dropped", target_ned=target, position_ned=pos_ned)
             self.fc.link.clear_target()
         ap = self.fc.autopilot
         if ap is None or not ap.streams_before_offboard:
