@@ -87,7 +87,13 @@ def _noise_model(a: argparse.Namespace) -> NoiseModel | None:
 
 def build_parser(prog: str = "emcon-companion") -> argparse.ArgumentParser:
     d = SearchParams()
-    p = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(
+        prog=prog,
+        description=__doc__.split("\n")[0],
+        epilog="emcon-companion check [these options]: the preflight on the drone (link, "
+        "heartbeat, streams, EKF, offboard mode, Zenoh, formation, signing key); "
+        "docs/companion.md",
+    )
     p.add_argument(
         "--config",
         type=Path,

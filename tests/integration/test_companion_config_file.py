@@ -4,6 +4,7 @@ an unknown key or a bad value exits 2 naming the key and the file, before anythi
 from __future__ import annotations
 
 import argparse
+import json
 import subprocess
 import sys
 import time
@@ -149,6 +150,17 @@ def test_a_missing_serial_device_or_bad_baud_exits_2_naming_it(tmp_path: Path) -
     path.write_text(BASE.replace("tcp:127.0.0.1:5790", "serial:/dev/ttyAMA0:12345"))
     res = _run("--config", str(path))
     assert res.returncode == 2 and f"{path}: key 'mavlink'" in res.stderr
+
+
+def test_log_to_stdout_writes_the_json_lines_there(tmp_path: Path) -> None:
+    res = _run(
+        "--uav", "3", "--run", "demo", "--zenoh-connect", "tcp/127.0.0.1:9",
+        "--mavlink", f"serial:{tmp_path}/ttyGONE", "--log-to", "stdout",
+    )  # fmt: skip
+    assert res.returncode == 2
+    line = json.loads(res.stdout.splitlines()[0])
+    assert line["event"] == "bad_arguments" and "ttyGONE" in line["error"]
+    assert '"event"' not in res.stderr
 
 
 def test_the_example_config_parses(tmp_path: Path) -> None:
