@@ -237,6 +237,7 @@ class FlightController:
         if (
             cur is not None
             and self.link.target_stream_rate_hz > 0
+            and not self.link.stream_paused  # paused by a reconnection: send it again
             and max(abs(a - b) for a, b in zip(cur, wire, strict=True)) < 1e-3
         ):
             return False

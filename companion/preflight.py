@@ -51,6 +51,7 @@ from protocol.mavlink.constants import (
     MAV_AUTOPILOT_PX4,
     MAV_CMD_REQUEST_MESSAGE,
     MAV_CMD_SET_MESSAGE_INTERVAL,
+    MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
     MSG_ID_AUTOPILOT_VERSION,
     MSG_ID_EKF_STATUS_REPORT,
     MSG_ID_ESTIMATOR_STATUS,
@@ -355,6 +356,9 @@ class Preflight:
         mode = pilot.offboard_mode
         number = pilot.modes.get(mode)
         st = self.link.state if self.link is not None else None
+        if st is not None and not st.base_mode & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            self._fail("offboard", f"HEARTBEAT base_mode {st.base_mode}: custom modes not enabled")
+            return
         now = f", now in {st.mode}" if st is not None else ""
         self._ok("offboard", f"{mode} (custom mode {number}) of {pilot.name}{now}")
 
