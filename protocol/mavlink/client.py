@@ -345,6 +345,8 @@ class MavlinkLink(CommandHelpers):
     def _drop_socket(self) -> None:
         sock, self._sock = self._sock, None
         was_up = self._link_up
+        if was_up:
+            self._on_lost()  # stale before the link reads down: no window with old state
         self._link_up = False
         if sock is not None:
             with contextlib.suppress(OSError):
@@ -400,7 +402,6 @@ class MavlinkLink(CommandHelpers):
                 if self._sock is sock:
                     self._drop_socket()
             if not self._stop.is_set():
-                self._on_lost()
                 self._count("link_lost")
                 self._stop.wait(self.reconnect_delay_s)
 

@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from companion.cli import build_parser, config_from_args
+from companion.cli import main as cli_main
 from companion.config_file import (
     ConfigFileError,
     file_defaults,
@@ -140,27 +141,45 @@ def test_unknown_key_and_bad_value_exit_2_before_anything_opens(tmp_path: Path) 
     assert time.monotonic() - t0 < 20
 
 
-def test_a_missing_serial_device_or_bad_baud_exits_2_naming_it(tmp_path: Path) -> None:
+def _main(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
+    """``emcon-companion ARGS`` in this process (the exit status, stdout, stderr)."""
+    try:
+        code = cli_main(list(args))
+    except SystemExit as exc:
+        code = int(exc.code or 0)
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_a_missing_serial_device_or_bad_baud_exits_2_naming_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     base = ["--uav", "3", "--run", "demo", "--zenoh-connect", "tcp/127.0.0.1:9"]
-    res = _run(*base, "--mavlink", f"serial:{tmp_path}/ttyGONE:921600")
-    assert res.returncode == 2 and f"{tmp_path}/ttyGONE: no such device" in res.stderr
-    res = _run(*base, "--mavlink", "serial:/dev/ttyAMA0:12345")
-    assert res.returncode == 2 and "baud rate 12345" in res.stderr
+    code, _, err = _main(capsys, *base, "--mavlink", f"serial:{tmp_path}/ttyGONE:921600")
+    assert code == 2 and f"{tmp_path}/ttyGONE: no such device" in err
+    code, _, err = _main(capsys, *base, "--mavlink", "serial:/dev/ttyAMA0:12345")
+    assert code == 2 and "baud rate 12345" in err
     path = tmp_path / "c.toml"
     path.write_text(BASE.replace("tcp:127.0.0.1:5790", "serial:/dev/ttyAMA0:12345"))
-    res = _run("--config", str(path))
-    assert res.returncode == 2 and f"{path}: key 'mavlink'" in res.stderr
+    code, _, err = _main(capsys, "--config", str(path))
+    assert code == 2 and f"{path}: key 'mavlink'" in err
+    path.write_text(BASE + "grid-w = 1.5\n")
+    code, _, err = _main(capsys, "check", "--config", str(path))
+    assert code == 2 and f"{path}: key 'grid-w': expected an integer" in err
 
 
-def test_log_to_stdout_writes_the_json_lines_there(tmp_path: Path) -> None:
-    res = _run(
+def test_log_to_stdout_writes_the_json_lines_there(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, out, err = _main(
+        capsys,
         "--uav", "3", "--run", "demo", "--zenoh-connect", "tcp/127.0.0.1:9",
         "--mavlink", f"serial:{tmp_path}/ttyGONE", "--log-to", "stdout",
     )  # fmt: skip
-    assert res.returncode == 2
-    line = json.loads(res.stdout.splitlines()[0])
+    assert code == 2
+    line = json.loads(out.splitlines()[0])
     assert line["event"] == "bad_arguments" and "ttyGONE" in line["error"]
-    assert '"event"' not in res.stderr
+    assert '"event"' not in err
 
 
 def test_the_example_config_parses(tmp_path: Path) -> None:

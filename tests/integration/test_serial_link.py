@@ -107,6 +107,18 @@ def test_serial_link_pulled_and_back(vehicle_pty: tuple[SimVehicle, PtyToTcp]) -
         link.close()
 
 
+def test_a_second_opener_is_refused(vehicle_pty: tuple[SimVehicle, PtyToTcp]) -> None:
+    _, bridge = vehicle_pty
+    first = SerialPort.open(str(bridge.path), 921600)
+    try:
+        with pytest.raises(SerialOpenError) as info:
+            SerialPort.open(str(bridge.path), 921600)  # a second companion on the same port
+        assert str(bridge.path) in str(info.value)
+    finally:
+        first.close()
+    SerialPort.open(str(bridge.path), 115200).close()  # free again
+
+
 def test_a_missing_device_is_named(tmp_path: Path) -> None:
     gone = tmp_path / "ttyUSB9"
     assert check_device(str(gone)) == f"{gone}: no such device"
