@@ -4,8 +4,10 @@ one vehicle over ``tcp:``/``udp:`` or a serial port (``serial:DEVICE:BAUD``,
 
 :class:`MavlinkLink` runs heartbeat and target-stream threads and a reader thread keeping a
 frozen :class:`VehicleState`; COMMAND_LONG helpers wait for COMMAND_ACK; it reconnects by
-itself (a serial device that disappeared is reopened with back-off, 0.2 s doubling to 1 s) and
-signs when given a key (see :mod:`protocol.mavlink.signing` for the policy).
+itself (a serial device that disappeared is reopened with back-off, 0.2 s doubling to 1 s; the
+first 0.3 s read from a serial port are dropped, ``stale_bytes_dropped``: bytes queued before
+the open, old heartbeats and positions) and signs when given a key (see
+:mod:`protocol.mavlink.signing` for the policy).
 
 When the link is lost, what it knew of the vehicle is stale: the state reads disconnected until
 a heartbeat arrives on the new connection, the position until a new LOCAL_POSITION_NED, and the
@@ -46,6 +48,8 @@ from protocol.mavlink.state import InvalidTarget, VehicleState, validate_target
 from protocol.mavlink.url import LinkUrl
 
 _GCS_TYPES = {MAV_TYPE_GCS, MAV_TYPE_ONBOARD_CONTROLLER}
+# what a serial link reads in its first moments is dropped: bytes queued before the open
+SERIAL_DRAIN_S = 0.3
 
 
 class MavlinkLink(CommandHelpers):
@@ -421,6 +425,9 @@ class MavlinkLink(CommandHelpers):
 
     def _read(self, sock: socket.socket | SerialPort, parser: FrameParser) -> None:
         udp_in = self.url.scheme == "udpin"
+        # A serial port may hand over bytes queued before it was opened (a USB adapter's FIFO,
+        # a pty's buffers): old heartbeats and positions. Read and drop them for a moment.
+        drain_until = time.monotonic() + SERIAL_DRAIN_S if self.url.is_serial else 0.0
         # poll, not select: a simhost with hundreds of vehicles has file descriptors >= 1024,
         # which select() refuses (ValueError), and the link would never read.
         poller = select.poll()
@@ -450,6 +457,9 @@ class MavlinkLink(CommandHelpers):
             if not data:
                 self.last_error = "connection closed by peer"
                 return
+            if drain_until and time.monotonic() < drain_until:
+                self._count("stale_bytes_dropped", len(data))
+                continue
             for item in parser.feed(data):
                 if isinstance(item, BadPacket):
                     self._count("bad_packets")

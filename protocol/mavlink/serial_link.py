@@ -75,6 +75,7 @@ class SerialPort:
             )
             port.port = device
             port.open()
+            port.reset_input_buffer()  # what the kernel queued before the open is old
         except (serial.SerialException, ValueError, OSError) as exc:
             err = getattr(exc, "errno", None)
             raise SerialOpenError(device, baud, str(exc), err) from exc

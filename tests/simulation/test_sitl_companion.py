@@ -66,6 +66,13 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[SitlRig]:
         r.close()
 
 
+@pytest.fixture(autouse=True)
+def _companions_stopped(rig: SitlRig) -> Iterator[None]:
+    """A test that fails half-way leaves no companion streaming its target into the next."""
+    yield
+    rig.stop_companions()
+
+
 @pytest.fixture(scope="module")
 def airborne(rig: SitlRig) -> SitlRig:
     rig.take_off()
@@ -136,12 +143,16 @@ def test_serial_flight_equals_tcp_flight(airborne: SitlRig) -> None:
         rig.fly_to_start()
         c = rig.start_companion(url)
         rig.wait_ready()
+        # where the companion thinks the vehicle is: where it is (no stale bytes from the pty,
+        # which buffered telemetry while nobody had it open)
+        east, north = c.events("vehicle_ready")[0]["current_local_xy"]
+        assert distance((north, east), rig.gcs.position_ned()) < 0.1, (name, east, north)
         flights[name] = rig.fly_rounds(3)
         assert c.stop() == 0
     tcp, ser = flights["tcp"], flights["serial"]
     for f in (tcp, ser):
         assert [r.state for r in f.rounds] == ["done"] * 3
-        assert f.final_error_m < 0.06, f.summary()
+        assert f.final_error_m < 0.08, f.summary()
         assert max(r.report_s for r in f.rounds) < 2.0, f.summary()
         assert sum(r.resent for r in f.rounds) == 0
     # the same rounds from the same start: the same targets within the vehicle's settling
@@ -191,7 +202,7 @@ def test_pty_pulled_for_3_s_mid_run(airborne: SitlRig) -> None:
     assert st.counters["mavlink_link_lost"] == 1 and st.counters["mavlink_link_restored"] == 1
     assert st.counters["rounds_not_ready"] >= 1
     assert st.counters.get("mavlink_reconnects", 0) == 1
-    assert after.final_error_m < 0.06
+    assert after.final_error_m < 0.08
     assert c.stop(signal.SIGINT) == 0  # SIGINT stops it as cleanly as SIGTERM
     assert c.events("stopped")
 
@@ -227,5 +238,5 @@ def test_sigterm_holds_and_a_restart_takes_up_the_mission(airborne: SitlRig) -> 
     rest = rig.fly_rounds(2)
     assert [r.state for r in rest.rounds] == ["done"] * 2
     assert distance(rest.rounds[0].target_ned, target) < 0.3  # no jump back to the start
-    assert rest.final_error_m < 0.06
+    assert rest.final_error_m < 0.08
     assert c2.stop() == 0

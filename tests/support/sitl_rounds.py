@@ -271,7 +271,7 @@ class SitlRig:
         self,
         n: int,
         *,
-        settle_tol_m: float = 0.1,
+        settle_tol_m: float = 0.05,
         round_timeout_s: float = 20.0,
         between: Callable[[int], None] | None = None,
     ) -> Flight:
@@ -318,6 +318,12 @@ class SitlRig:
             if between is not None:
                 between(i)
         return flight
+
+    def stop_companions(self) -> None:
+        """Stop every companion still running (SIGTERM, then kill)."""
+        for c in self.companions:
+            if c.proc.poll() is None:
+                c.stop(timeout_s=2.0)
 
     def close(self) -> None:
         for c in getattr(self, "companions", []):
