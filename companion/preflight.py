@@ -39,6 +39,7 @@ from typing import Any, TextIO
 
 from companion.autopilot import AUTO, autopilot_for_heartbeat, get_autopilot
 from companion.config_file import name_key, parse_with_config
+from companion.options import build_parser
 from protocol import zenoh_session
 from protocol.formation_cli import formation_from_args
 from protocol.mavlink import LinkUrl, LinkUrlError, MavlinkLink, load_signing_key
@@ -414,8 +415,6 @@ def print_table(items: list[Item], out: TextIO) -> None:
 
 
 def build_check_parser() -> argparse.ArgumentParser:
-    from companion.cli import build_parser
-
     p = build_parser(prog="emcon-companion check")
     p.description = "preflight: check this companion's flight controller, Zenoh and files"
     p.add_argument(
