@@ -20,6 +20,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from protocol.geometry import wrap_pi, xy_to_polar
+from simhost.report import run_title
 
 
 def _track(report: Mapping[str, Any], key: str) -> np.ndarray:
@@ -71,7 +72,7 @@ def plot_trajectories(report: Mapping[str, Any], path: Path) -> None:
         ax.grid(True, which="both", alpha=0.3)
     if n <= MAX_LEGEND_DRONES:
         ax_xy.legend(fontsize=7, ncol=3)
-    fig.suptitle(f"Live mission {report.get('run', '')}: {n} drones, positions after each round")
+    fig.suptitle(f"Live mission, {run_title(report)}: {n} drones, positions after each round")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -40,6 +40,14 @@ REPORT_SCHEMA = 1
 ALTITUDE_TOLERANCE_M = 0.1  # every vehicle within this of the mission altitude, every round
 
 
+def run_title(report: Mapping[str, Any]) -> str:
+    """The run as the titles of the report and its plots name it, for any run name: ``run
+    “mission”``, ``run “demo-predict”``, ``an unnamed run``. The name is quoted, never read as a
+    word of the sentence (the default run ``mission`` gave "Live mission mission")."""
+    run = str(report.get("run") or "").strip()
+    return f"run “{run}”" if run else "an unnamed run"
+
+
 def formation_of(report: Mapping[str, Any]) -> Formation:
     """The report's formation (the paper's when the report has none, as old reports)."""
     return formation_from_record(report.get("formation", {}), "report formation")
@@ -329,7 +337,7 @@ def render_markdown(report: Mapping[str, Any]) -> str:
     spec = formation_spec(formation)
     shown = spec if len(spec) <= 80 else f"{formation.n_drones} drones (report.json: formation)"
     out = [
-        f"# Mission report: run `{report.get('run', '?')}`",
+        f"# Mission report: {run_title(report)}",
         "",
         f"Formation: `{shown}`"
         + ("" if formation.is_circle else " (not a circle: cartesian table only)"),
