@@ -11,10 +11,11 @@ from companion.peje.adns import (
     grid_offsets,
     sequential_measure,
 )
-from companion.peje.angles import alpha_and_gradient, angle_emitters, desired_alpha, measure_alpha
+from companion.peje.angles import alpha_and_gradient, desired_alpha, measure_alpha
 from companion.peje.conditioning import check_fix_geometry, fix_amplification
 from companion.peje.errors import DegenerateGeometry
 from companion.peje.evaluation import deviation_eval, eq22_weights, wrap_angle_diff
+from companion.peje.order import angle_emitters
 from companion.peje.params import InvalidSearchParams, SearchParams
 from companion.peje.predict import (
     PredictStep,

@@ -109,7 +109,7 @@ def adns_round(
 
     * ``center_local_xy`` (B, 2): current vehicle-local xy (east, north) of each receiver.
     * ``measure(candidates_local_xy)``: candidates (B, M, 2), M = (w+1)(h+1), returns the angles
-      (B, M, E) measured at each candidate, in :func:`companion.peje.angles.angle_emitters`
+      (B, M, E) measured at each candidate, in :func:`companion.peje.order.angle_emitters`
       order. It may visit and measure the M points one after the other (the live companion does);
       the candidates of one call are all given up front and the result is read only after it
       returns. See :func:`sequential_measure`.

@@ -3,8 +3,8 @@
 In a round with emitters FY00, FY01 and possibly others, a receiver measures, for every emitter j
 other than FY00, ``alpha_j = bearing_angle(p, FY00, FY0j)`` (FY00 is always the lower-numbered
 line). The angle order used everywhere in this package is FY01 first, then the other emitters in
-increasing number: :func:`angle_emitters`. Everything here works on any formation (desired places
-from :meth:`protocol.geometry.Formation.all_desired_xy`).
+increasing number: :func:`companion.peje.order.angle_emitters`. Everything here works on any
+formation (desired places from :meth:`protocol.geometry.Formation.all_desired_xy`).
 """
 
 from __future__ import annotations
@@ -14,21 +14,11 @@ from collections.abc import Iterable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from companion.peje.conditioning import check_fix_geometry
+from companion.peje.order import angle_emitters
 from protocol.geometry import Formation, InvalidDroneId, bearing_angle
 
 FloatArray = NDArray[np.float64]
-
-
-def angle_emitters(emitter_ids: Iterable[int], formation: Formation) -> tuple[int, ...]:
-    """The emitters whose angle (with FY00) a receiver measures, FY01 first, then ascending.
-
-    ``emitter_ids`` must contain 0 and 1 (the paper's fixed emitters); raises ValueError
-    otherwise, and :class:`InvalidDroneId` for numbers outside the formation.
-    """
-    ids = sorted({formation.check_id(k) for k in emitter_ids})
-    if 0 not in ids or 1 not in ids:
-        raise ValueError(f"emitters {tuple(emitter_ids)!r} must include FY00 and FY01")
-    return tuple(k for k in ids if k != 0)
 
 
 def measure_alpha(receiver_xy: ArrayLike, fy00_xy: ArrayLike, emitters_xy: ArrayLike) -> FloatArray:
@@ -63,9 +53,6 @@ def desired_alpha(
     if k in emitters or k == 0:
         raise InvalidDroneId(receiver_id, formation.n_drones, "it emits in this round")
     if check_geometry:
-        # local import: conditioning imports this module
-        from companion.peje.conditioning import check_fix_geometry
-
         check_fix_geometry(formation, k, ids)
     des = formation.all_desired_xy()
     return measure_alpha(des[k], des[0], des[list(emitters)])

@@ -14,9 +14,9 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import ArrayLike
 
-from companion.peje.angles import angle_emitters
 from companion.peje.errors import DegenerateGeometry
 from companion.peje.evaluation import eq22_weights
+from companion.peje.order import angle_emitters
 from protocol.conditioning import MAX_FIX_AMPLIFICATION, fix_amplification_at
 from protocol.geometry import Formation
 

@@ -22,10 +22,11 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from companion.peje.angles import alpha_and_gradient, angle_emitters, measure_alpha
+from companion.peje.angles import alpha_and_gradient, measure_alpha
 from companion.peje.conditioning import check_fix_geometry
 from companion.peje.errors import DegenerateGeometry
 from companion.peje.evaluation import eq22_weights, wrap_angle_diff
+from companion.peje.order import angle_emitters
 from protocol.geometry import Formation, InvalidDroneId
 
 FloatArray = NDArray[np.float64]
