@@ -4,8 +4,9 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, ClassVar
+from typing import ClassVar
 
+import simhost.vehicle.autoflight as autoflight
 from protocol import mavlink as mav
 from protocol.autopilot_modes import (
     COPTER_MODES,
@@ -14,12 +15,8 @@ from protocol.autopilot_modes import (
     MAV_LANDED_STATE_ON_GROUND,
     copter_mode_name,
 )
-from simhost.vehicle import autoflight
 from simhost.vehicle.params import ARDUCOPTER_PARAMS, ParamDef
-from simhost.vehicle.personality import Personality, PrepareStep, finite_altitude
-
-if TYPE_CHECKING:
-    from simhost.vehicle.kinematics import SimVehicle
+from simhost.vehicle.personality import Personality, PrepareStep, RuledVehicle, finite_altitude
 
 _GUIDED = COPTER_MODES["GUIDED"]
 #: modes whose HEARTBEAT carries MAV_MODE_FLAG_GUIDED_ENABLED (ArduCopter's ``mode.h`` auto modes)
@@ -107,7 +104,7 @@ class ArduCopter(Personality):
             return MAV_LANDED_STATE_ON_GROUND
         return MAV_LANDED_STATE_LANDING if custom_mode == _LAND else MAV_LANDED_STATE_IN_AIR
 
-    def check_mode_change(self, v: SimVehicle, custom_mode: int, now_s: float) -> int:
+    def check_mode_change(self, v: RuledVehicle, custom_mode: int, now_s: float) -> int:
         if custom_mode == _AUTO:  # no mission can be uploaded (mission_protocol)
             v.say(mav.MAV_SEVERITY_WARNING, "Mode change to AUTO failed: no mission")
             return mav.MAV_RESULT_FAILED
@@ -116,7 +113,7 @@ class ArduCopter(Personality):
     def check_takeoff_flying(self) -> int:
         return mav.MAV_RESULT_FAILED  # Mode::do_user_takeoff: not landed
 
-    def on_tick(self, v: SimVehicle, now_s: float) -> None:
+    def on_tick(self, v: RuledVehicle, now_s: float) -> None:
         mode = v.custom_mode
         if mode in (_RTL, _LAND):
             kind = autoflight.RTL if mode == _RTL else autoflight.LAND

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from simhost.vehicle.kinematics import SimVehicle
+    from simhost.vehicle.personality import RuledVehicle
 
 RTL, LAND = 1.0, 2.0
 CLIMB, RETURN, LOITER, DESCEND, DONE = 0.0, 1.0, 2.0, 3.0, 4.0
@@ -39,7 +39,7 @@ class FlightProfile:
     loiter_s: float
 
 
-def copter_profile(v: SimVehicle) -> FlightProfile:
+def copter_profile(v: RuledVehicle) -> FlightProfile:
     p = v.params
     dn = p.get("WPNAV_SPEED_DN", 150.0)
     high = p.get("LAND_SPEED_HIGH", 0.0)
@@ -56,7 +56,7 @@ def copter_profile(v: SimVehicle) -> FlightProfile:
     )
 
 
-def px4_profile(v: SimVehicle) -> FlightProfile:
+def px4_profile(v: RuledVehicle) -> FlightProfile:
     p = v.params
     land = p.get("MPC_LAND_SPEED", 0.7)
     return FlightProfile(
@@ -80,13 +80,13 @@ def _toward(pos: np.ndarray, goal: np.ndarray, speed: float, dt: float) -> tuple
     return pos + delta / dist * step, False
 
 
-def stop(v: SimVehicle) -> None:
+def stop(v: RuledVehicle) -> None:
     """Forget a flight (the mode changed)."""
     for key in ("af_kind", "af_phase", "af_last_s", "af_until_s", "af_alt_m"):
         v.autopilot_state.pop(key, None)
 
 
-def step(v: SimVehicle, kind: float, now_s: float, profile: FlightProfile) -> None:
+def step(v: RuledVehicle, kind: float, now_s: float, profile: FlightProfile) -> None:
     """Advance an RTL (``kind`` = :data:`RTL`) or a LAND by one tick."""
     st = v.autopilot_state
     if not v.armed:

@@ -5,15 +5,28 @@ the ground station's extra commands (DO_REPOSITION, RTL, LAND, takeoff while fly
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 from protocol import mavlink as mav
 
 if TYPE_CHECKING:
-    from simhost.vehicle.server import VehicleServer
+    from simhost.vehicle.kinematics import SimVehicle
+    from simhost.vehicle.personality import Personality
 
 
-def run_command(server: VehicleServer, cid: int, command: int, p: tuple[float, ...]) -> int:
+class CommandHost(Protocol):
+    """What a command acts on: the vehicle, its personality and the per-client streams
+    (:class:`~simhost.vehicle.server.VehicleServer` is one)."""
+
+    vehicle: SimVehicle
+    personality: Personality
+
+    def set_client_rate(self, cid: int, msg_id: int, rate_hz: float | None) -> bool: ...
+
+    def emit_to(self, cid: int, msg_id: int) -> bool: ...
+
+
+def run_command(server: CommandHost, cid: int, command: int, p: tuple[float, ...]) -> int:
     """The MAV_RESULT of one command from client ``cid`` (params 1..7 as floats)."""
     v = server.vehicle
     v.count("commands")
@@ -56,4 +69,4 @@ def run_command(server: VehicleServer, cid: int, command: int, p: tuple[float, .
     return mav.MAV_RESULT_UNSUPPORTED
 
 
-__all__ = ["run_command"]
+__all__ = ["CommandHost", "run_command"]

@@ -16,8 +16,8 @@ import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
+import simhost.vehicle.telemetry as telemetry
 from protocol import mavlink as mav
-from simhost.vehicle import telemetry
 from simhost.vehicle.kinematics import EARTH_RADIUS_M
 from simhost.vehicle.mission_protocol import MissionProtocol
 from simhost.vehicle.params import param_value_packet

@@ -15,14 +15,26 @@ from __future__ import annotations
 import contextlib
 import selectors
 import socket
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, Protocol
 
 from protocol.mavlink import BadPacket, FrameParser, SignatureVerifier, TlogWriter
 from simhost.vehicle.routing import targets_of
 
 if TYPE_CHECKING:
+    from simhost.vehicle.kinematics import SimVehicle
     from simhost.vehicle.loop import IoLoop
-    from simhost.vehicle.server import VehicleServer
+
+
+class GcsClientHost(Protocol):
+    """A vehicle the endpoint is a client of (:class:`~simhost.vehicle.server.VehicleServer` is
+    one): it takes a virtual client and the messages that client receives."""
+
+    vehicle: SimVehicle
+
+    def add_virtual_client(self, send: Callable[[bytes], None], label: str) -> int: ...
+
+    def deliver(self, cid: int, msg: Any) -> None: ...
 
 
 class GcsUdpEndpoint:
@@ -44,7 +56,7 @@ class GcsUdpEndpoint:
         self._verifier = SignatureVerifier(signing_key) if signing_key is not None else None
         self._parser = FrameParser(self._verifier)
         self._sock: socket.socket | None = None
-        self._servers: dict[int, tuple[VehicleServer, int]] = {}  # sysid -> (server, cid)
+        self._servers: dict[int, tuple[GcsClientHost, int]] = {}  # sysid -> (server, cid)
         self.counters: dict[str, int] = {
             "datagrams_in": 0,
             "datagrams_out": 0,
@@ -73,12 +85,12 @@ class GcsUdpEndpoint:
             sock.close()
         self._servers.clear()
 
-    def attach(self, server: VehicleServer) -> None:
+    def attach(self, server: GcsClientHost) -> None:
         """Make this endpoint a client of ``server`` (called by the server on the loop)."""
         cid = server.add_virtual_client(self.send, f"udp:{self.address[0]}:{self.address[1]}")
         self._servers[server.vehicle.sysid] = (server, cid)
 
-    def detach(self, server: VehicleServer) -> None:
+    def detach(self, server: GcsClientHost) -> None:
         self._servers.pop(server.vehicle.sysid, None)
 
     def send(self, packet: bytes) -> None:

@@ -12,22 +12,16 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+import simhost.vehicle.telemetry as telemetry
 from protocol import mavlink as mav
 from protocol.mavlink import MavEncoder
+from simhost.vehicle.personality import CAPABILITIES
 
 if TYPE_CHECKING:
     from simhost.vehicle.kinematics import SimVehicle
 
 #: onboard_control_sensors of SYS_STATUS: gyro, accel, mag, baro, gps, ahrs, motors, ...
 SENSORS = 0x0020FC2F
-#: AUTOPILOT_VERSION.capabilities of the simulated vehicles.
-CAPABILITIES = (
-    mav.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
-    | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-    | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-    | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
-    | mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-)
 
 
 class VehicleMessages:
@@ -234,9 +228,8 @@ class VehicleMessages:
             return self.autopilot_version(
                 uid=v.sysid, capabilities=p.capabilities, flight_sw_version=p.flight_sw_version
             )
-        from simhost.vehicle import telemetry  # GPS_RAW_INT, VFR_HUD, BATTERY_STATUS, ...
-
+        # GPS_RAW_INT, VFR_HUD, BATTERY_STATUS, ...
         return telemetry.stream(self.encoder, mid, v)
 
 
-__all__ = ["CAPABILITIES", "SENSORS", "VehicleMessages"]
+__all__ = ["SENSORS", "VehicleMessages"]

@@ -16,16 +16,57 @@ import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, ClassVar
+from typing import TYPE_CHECKING, ClassVar, Protocol
+
+import numpy as np
 
 from protocol import mavlink as mav
 from protocol.autopilot_modes import MAV_LANDED_STATE_IN_AIR, MAV_LANDED_STATE_ON_GROUND
-from simhost.vehicle.messages import CAPABILITIES
-from simhost.vehicle.params import ParamDef
+from simhost.vehicle.params import ParamDef, ParamStore
 
 if TYPE_CHECKING:
     from protocol.mavlink import MavlinkLink
-    from simhost.vehicle.kinematics import SimVehicle
+
+#: AUTOPILOT_VERSION.capabilities of the simulated vehicles (a personality may change them).
+CAPABILITIES = (
+    mav.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+    | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+)
+
+
+class RuledVehicle(Protocol):
+    """The vehicle as an autopilot's rules see it: what a :class:`Personality` hook (and
+    :mod:`simhost.vehicle.autoflight`) may read and change, under the vehicle's lock.
+    :class:`~simhost.vehicle.kinematics.SimVehicle` is one; the rules never import it."""
+
+    #: the personality's per-vehicle memory
+    autopilot_state: dict[str, float]
+    params: ParamStore
+
+    @property
+    def custom_mode(self) -> int: ...
+
+    @property
+    def armed(self) -> bool: ...
+
+    @property
+    def arrived(self) -> bool: ...
+
+    @property
+    def position_ned(self) -> np.ndarray: ...
+
+    def count(self, name: str, n: int = 1) -> None: ...
+
+    def say(self, severity: int, text: str) -> None: ...
+
+    def disarm(self, force: bool = False) -> int: ...
+
+    def enter_mode_locked(self, custom_mode: int, *, hold: bool = True) -> None: ...
+
+    def fly_locked(self, pos_ned: Sequence[float], vel_ned: Sequence[float]) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -110,19 +151,19 @@ class Personality(ABC):
         return mav.MAV_RESULT_ACCEPTED if known else mav.MAV_RESULT_FAILED
 
     # ---- per-vehicle rules: called by SimVehicle under its lock, state in v.autopilot_state ---
-    def check_mode_change(self, v: SimVehicle, custom_mode: int, now_s: float) -> int:
+    def check_mode_change(self, v: RuledVehicle, custom_mode: int, now_s: float) -> int:
         """May vehicle ``v`` switch to ``custom_mode`` now? (default: :meth:`check_mode`)"""
         return self.check_mode(custom_mode)
 
-    def on_setpoint(self, v: SimVehicle, now_s: float) -> None:
+    def on_setpoint(self, v: RuledVehicle, now_s: float) -> None:
         """A SET_POSITION_TARGET_LOCAL_NED for ``v`` arrived (any mode, before it is checked)."""
         return None
 
-    def on_takeoff(self, v: SimVehicle) -> None:
+    def on_takeoff(self, v: RuledVehicle) -> None:
         """``v`` accepted a NAV_TAKEOFF (its climb target is set)."""
         return None
 
-    def on_tick(self, v: SimVehicle, now_s: float) -> None:
+    def on_tick(self, v: RuledVehicle, now_s: float) -> None:
         """Every loop tick (50 Hz): the autopilot's own mode changes (failsafes, end of a
         takeoff) go here, through ``v.enter_mode_locked``."""
         return None
@@ -187,4 +228,4 @@ def finite_altitude(altitude_m: float, max_altitude_m: float) -> bool:
     return math.isfinite(altitude_m) and 0 < altitude_m <= max_altitude_m
 
 
-__all__ = ["Personality", "PrepareStep", "finite_altitude"]
+__all__ = ["CAPABILITIES", "Personality", "PrepareStep", "RuledVehicle", "finite_altitude"]

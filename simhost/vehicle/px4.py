@@ -38,6 +38,7 @@ import time
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, ClassVar
 
+import simhost.vehicle.autoflight as autoflight
 from protocol import mavlink as mav
 from protocol.autopilot_modes import (
     MAV_LANDED_STATE_IN_AIR,
@@ -51,13 +52,11 @@ from protocol.autopilot_modes import (
     px4_mode_name,
     px4_mode_parts,
 )
-from simhost.vehicle import autoflight
 from simhost.vehicle.params import PX4_PARAMS, ParamDef
-from simhost.vehicle.personality import Personality, PrepareStep, finite_altitude
+from simhost.vehicle.personality import Personality, PrepareStep, RuledVehicle, finite_altitude
 
 if TYPE_CHECKING:
     from protocol.mavlink import MavlinkLink
-    from simhost.vehicle.kinematics import SimVehicle
 
 _OFFBOARD = PX4_MODES["OFFBOARD"]
 _TAKEOFF = PX4_MODES["AUTO.TAKEOFF"]
@@ -154,7 +153,7 @@ class PX4(Personality):
             return mav.MAV_RESULT_ACCEPTED
         return mav.MAV_RESULT_TEMPORARILY_REJECTED
 
-    def check_mode_change(self, v: SimVehicle, custom_mode: int, now_s: float) -> int:
+    def check_mode_change(self, v: RuledVehicle, custom_mode: int, now_s: float) -> int:
         result = self.check_mode(custom_mode)
         refused = custom_mode == _OFFBOARD and not self.offboard_signal(v, now_s)
         if result == mav.MAV_RESULT_ACCEPTED and refused:
@@ -210,7 +209,7 @@ class PX4(Personality):
         return amsl - home_alt_amsl_m  # param7 is AMSL on PX4
 
     # ---- OFFBOARD and the autopilot's own transitions -------------------------------------------
-    def offboard_signal(self, v: SimVehicle, now_s: float) -> bool:
+    def offboard_signal(self, v: RuledVehicle, now_s: float) -> bool:
         """Setpoints have streamed with no gap over :attr:`offboard_loss_s` for at least
         :attr:`offboard_stream_min_s`, the last one less than :attr:`offboard_loss_s` ago."""
         st = v.autopilot_state
@@ -219,17 +218,17 @@ class PX4(Personality):
             return False
         return now_s - last <= self.offboard_loss_s and last - since >= self.offboard_stream_min_s
 
-    def on_setpoint(self, v: SimVehicle, now_s: float) -> None:
+    def on_setpoint(self, v: RuledVehicle, now_s: float) -> None:
         st = v.autopilot_state
         last = st.get("setpoint_last_s")
         if last is None or now_s - last > self.offboard_loss_s:
             st["stream_since_s"] = now_s
         st["setpoint_last_s"] = now_s
 
-    def on_takeoff(self, v: SimVehicle) -> None:
+    def on_takeoff(self, v: RuledVehicle) -> None:
         v.enter_mode_locked(_TAKEOFF, hold=False)  # keep climbing
 
-    def on_tick(self, v: SimVehicle, now_s: float) -> None:
+    def on_tick(self, v: RuledVehicle, now_s: float) -> None:
         mode = v.custom_mode
         if mode in (_RTL, _LAND):  # fly them (simhost.vehicle.autoflight)
             kind = autoflight.RTL if mode == _RTL else autoflight.LAND
