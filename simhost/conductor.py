@@ -48,12 +48,12 @@ from protocol.geometry import Formation
 from protocol.ids import GCS_SYSID, gcs_compid_of, sysid_of
 from protocol.messages import CompanionStatus, RoundAnnouncement, decode, encode
 from simhost.events import EventLog
-from simhost.report import max_distance_m
 from simhost.rounds import (  # noqa: F401  (re-exported: the conductor's API)
     RoundPlan,
     RoundResult,
     held_receivers,
     identification_labels,
+    max_distance_m,
     receivers_of,
     round_plans,
     run_parallel,

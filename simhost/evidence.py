@@ -1,9 +1,10 @@
 """Evidence from a finished mission's outputs, for the reliability checks of each fault.
 
-A :class:`CaseRun` is one mission of the campaign (:mod:`simhost.reliability`): its output
-directory, exit code, captured output and ``report.json``. The helpers read what the mission
-left there: every companion's JSON log lines, the targets each companion sent per round, crash
-evidence, the distinct usable targets in ``mission.tlog``, the fault records.
+A :class:`Case` is one mission of the campaign (:mod:`simhost.reliability`) to run, a
+:class:`CaseRun` one that ran: its output directory, exit code, captured output and
+``report.json``. The helpers read what the mission left there: every companion's JSON log lines,
+the targets each companion sent per round, crash evidence, the distinct usable targets in
+``mission.tlog``, the fault records.
 """
 
 from __future__ import annotations
@@ -13,12 +14,39 @@ import math
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-if TYPE_CHECKING:
-    from simhost.reliability import Case
+from protocol.formation_spec import parse_formation
+from protocol.geometry import PAPER_FORMATION, Formation
 
 FLOAT32_M = 1e-5  # float32 resolution of positions near 100 m is about 7.6e-6 m
+
+
+@dataclass(frozen=True)
+class Case:
+    """One mission of the campaign: its name, ``emcon-simhost mission`` arguments and the
+    reliability rows evaluated on it."""
+
+    name: str
+    args: tuple[str, ...]
+    rows: tuple[str, ...]  # row kinds evaluated on this mission
+    timeout_s: float = 240.0
+
+    @property
+    def n_drones(self) -> int:
+        """The mission's formation size (its vehicle ports): that of ``--formation`` in
+        ``args``, else the paper's ten."""
+        return case_formation(self.args).n_drones
+
+
+def case_formation(args: tuple[str, ...]) -> Formation:
+    """The formation a case's mission flies (``--formation SPEC`` or ``--formation=SPEC``)."""
+    for i, a in enumerate(args):
+        if a == "--formation" and i + 1 < len(args):
+            return parse_formation(args[i + 1])
+        if a.startswith("--formation="):
+            return parse_formation(a.split("=", 1)[1])
+    return PAPER_FORMATION
 
 
 @dataclass

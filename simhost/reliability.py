@@ -20,14 +20,12 @@ import json
 import math
 import subprocess
 import sys
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from protocol.formation_spec import parse_formation
-from protocol.geometry import PAPER_FORMATION, Formation
 from simhost.evidence import (
     FLOAT32_M,
+    Case,
     CaseRun,
     actions_per_round,
     companion_events,
@@ -59,30 +57,6 @@ __all__ = [
 ]
 
 OBSERVATION_FAULTS = "loss=0.1,dup=0.1,delay=0.1,stale=0.1,reorder=0.2"
-
-
-@dataclass(frozen=True)
-class Case:
-    name: str
-    args: tuple[str, ...]
-    rows: tuple[str, ...]  # row kinds evaluated on this mission
-    timeout_s: float = 240.0
-
-    @property
-    def n_drones(self) -> int:
-        """The mission's formation size (its vehicle ports): that of ``--formation`` in
-        ``args``, else the paper's ten."""
-        return case_formation(self.args).n_drones
-
-
-def case_formation(args: tuple[str, ...]) -> Formation:
-    """The formation a case's mission flies (``--formation SPEC`` or ``--formation=SPEC``)."""
-    for i, a in enumerate(args):
-        if a == "--formation" and i + 1 < len(args):
-            return parse_formation(args[i + 1])
-        if a.startswith("--formation="):
-            return parse_formation(a.split("=", 1)[1])
-    return PAPER_FORMATION
 
 
 def quick_cases(seed: int = 3) -> list[Case]:

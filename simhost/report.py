@@ -1,7 +1,8 @@
 """Mission report: the ``report.json`` dictionary, its summary figures and ``report.md``.
 
-The report is a plain JSON-able dict built by :func:`build_report` from a finished
-:class:`simhost.mission.Mission`. Keys used here:
+The report is a plain JSON-able dict built by :func:`simhost.mission.reporting.build_report`
+from a finished :class:`simhost.mission.Mission`; this module reads it and knows nothing of the
+mission that made it. Keys used here:
 
 * ``formation``: :func:`protocol.formation_spec.formation_record` (``{"radius_m", "n_circle"}``
   for a circle, ``{"desired_xy"}`` otherwise), read back by :func:`formation_of`;
@@ -23,18 +24,14 @@ import json
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from protocol.formation_spec import formation_from_record, formation_record, formation_spec
+from protocol.formation_spec import formation_from_record, formation_spec
 from protocol.geometry import Formation, wrap_pi, xy_to_polar
-from protocol.ids import sysid_of
-
-if TYPE_CHECKING:
-    from simhost.conductor import RoundResult
-    from simhost.mission import MissionConfig, MissionPlan
+from simhost.rounds import max_distance_m
 
 REPORT_SCHEMA = 1
 ALTITUDE_TOLERANCE_M = 0.1  # every vehicle within this of the mission altitude, every round
@@ -76,15 +73,6 @@ def deviations(xy: ArrayLike, desired_xy: ArrayLike) -> dict[str, list[float]]:
         "x_m": (p[:, 0] - d[:, 0]).tolist(),
         "y_m": (p[:, 1] - d[:, 1]).tolist(),
     }
-
-
-def max_distance_m(a: ArrayLike, b: ArrayLike) -> float:
-    """Largest per-drone distance between two position sets of shape (n, 2)."""
-    pa = np.asarray(a, dtype=float)
-    pb = np.asarray(b, dtype=float)
-    if pa.shape != pb.shape:
-        raise ValueError(f"position sets differ in shape: {pa.shape} vs {pb.shape}")
-    return float(np.max(np.hypot(*(pa - pb).T))) if len(pa) else 0.0
 
 
 def summarise(report: Mapping[str, Any]) -> dict[str, Any]:
@@ -159,114 +147,6 @@ def report_passed(report: Mapping[str, Any]) -> bool:
         and s.get("missed_reports", 0) == 0
         and s["altitude_ok"] is not False
     )
-
-
-def build_report(
-    cfg: MissionConfig,
-    plan: MissionPlan,
-    results: list[RoundResult],
-    final_live: np.ndarray | None,
-    timings: dict[str, float],
-    *,
-    sensor_counters: dict[str, int],
-    probes_per_uav: dict[int, int],
-    conductor_counters: dict[str, int],
-    vehicle_counters: dict[int, dict[str, int]],
-    link_counters: dict[int, dict[str, int]],
-    tlog_setpoints: dict[int, int],
-    latest_status: dict[int, Any],
-    altitude_exempt: Mapping[int, int] | None = None,
-) -> dict[str, Any]:
-    """The ``report.json`` dict of a mission: plan, rounds, final positions, counters, summary."""
-    from simhost.conductor import score_identification
-    from simhost.sensor import SensorModel
-
-    desired = cfg.formation.all_desired_xy()
-    n_rounds_done = len(results)
-    planned_final = plan.predicted_xy[n_rounds_done] if n_rounds_done else plan.start_xy
-    live_final = final_live if final_live is not None else plan.start_xy
-    model = SensorModel(seed=cfg.sensor.seed)
-    hide_ids = cfg.sensor.hide_emitter_ids
-    idents: dict[str, dict[str, int]] = {}
-    hidden_all = list(cfg.formation.non_reference_ids)
-    rounds_out = []
-    for res in results:
-        tracks = model.tracks(res.round, res.emitters)
-        hidden = [e for e in res.emitters if e in hidden_all] if hide_ids else []
-        for k, st in res.reports.items():
-            d = idents.setdefault(str(k), {"count": 0, "right": 0, "held_ambiguous_rounds": 0})
-            if st.state == "held_ambiguous":
-                d["held_ambiguous_rounds"] += 1
-            if hidden:
-                made, right = score_identification(st.identification, tracks, hidden)
-                d["count"] += made
-                d["right"] += right
-        pred = plan.predicted_xy[res.round + 1]
-        rounds_out.append(
-            {
-                "round": res.round,
-                "emitters": list(res.emitters),
-                "receivers": list(res.receivers),
-                "states": {str(k): st.state for k, st in res.reports.items()},
-                "probes": {str(k): st.probes for k, st in res.reports.items()},
-                "late": res.late,
-                "absent": res.absent,
-                "resends": res.resends,
-                **({"held": res.held} if res.held else {}),
-                "live_xy": res.live_xy.tolist(),
-                "planned_xy": pred.tolist(),
-                "max_live_vs_planned_m": res.max_live_vs_planned_m,
-                "max_error_m": res.max_error_m,
-                "planned_max_error_m": max_distance_m(pred, desired),
-                "wall_s": res.wall_s,
-                **(
-                    {"live_alt_m": np.asarray(res.live_alt_m).tolist()}
-                    if res.live_alt_m is not None
-                    else {}
-                ),
-            }
-        )
-    setpoints = {
-        str(sysid_of(k)): int(c.get("setpoints_received", 0)) for k, c in vehicle_counters.items()
-    }
-    rep: dict[str, Any] = {
-        "schema": REPORT_SCHEMA,
-        "run": cfg.network.run,
-        "config": {
-            k: v
-            for k, v in cfg.to_dict().items()
-            if k not in ("formation", "companion_args") and v is not None
-        },
-        "formation": formation_record(cfg.formation),
-        "plan": {**plan.info, "schedule": [list(r) for r in plan.schedule]},
-        "desired_xy": desired.tolist(),
-        "initial_xy": plan.start_xy.tolist(),
-        "planned_final_xy": np.asarray(planned_final).tolist(),
-        "planned_mission_final_xy": plan.predicted_xy[-1].tolist(),
-        "live_final_xy": np.asarray(live_final).tolist(),
-        "mission_altitude_m": cfg.fleet.altitude_m,
-        "altitude_exempt": {str(k): int(r) for k, r in sorted((altitude_exempt or {}).items())},
-        "rounds": rounds_out,
-        "timings": timings,
-        "counters": {
-            "setpoints_per_sysid": setpoints,
-            "tlog_setpoints_per_sysid": {str(k): v for k, v in sorted(tlog_setpoints.items())},
-            "vehicles": {str(k): v for k, v in vehicle_counters.items()},
-            "gcs_links": {str(k): v for k, v in link_counters.items()},
-            "sensor": sensor_counters,
-            "probe_replies_per_uav": {str(k): v for k, v in sorted(probes_per_uav.items())},
-            "conductor": conductor_counters,
-            "companions": {str(k): dict(st.counters) for k, st in sorted(latest_status.items())},
-        },
-        "identifications": idents if hide_ids else {},
-        "complete": n_rounds_done == len(plan.schedule),
-    }
-    if cfg.noisy:  # noise-free reports keep the keys they always had
-        from simhost.report_noise import noise_report
-
-        rep.update(noise_report(cfg, plan.schedule, results, live_final))
-    rep["summary"] = summarise(rep)
-    return rep
 
 
 def _fmt(value: float, digits: int = 6) -> str:

@@ -4,7 +4,8 @@ Pure records and helpers the conductor (:mod:`simhost.conductor`) and the silent
 (:mod:`simhost.silent`) share: :class:`RoundPlan` (one round of the schedule with its planned
 positions), :func:`round_plans`, :func:`receivers_of`, :func:`held_receivers` (receivers the
 planner idles for a degenerate emitter set, ``protocol.conditioning``), the identification
-score, :class:`RoundResult` (one round's outcome) and :func:`run_parallel` (the vehicle
+score, :class:`RoundResult` (one round's outcome) with its distance figure
+(:func:`max_distance_m`) and :func:`run_parallel` (the vehicle
 preparation's thread fan-out). No sockets: testable on their own.
 """
 
@@ -15,10 +16,20 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from protocol.geometry import Formation
 from protocol.messages import CompanionStatus
 from simhost.sensor import RoundTracks
+
+
+def max_distance_m(a: ArrayLike, b: ArrayLike) -> float:
+    """Largest per-drone distance between two position sets of shape (n, 2)."""
+    pa = np.asarray(a, dtype=float)
+    pb = np.asarray(b, dtype=float)
+    if pa.shape != pb.shape:
+        raise ValueError(f"position sets differ in shape: {pa.shape} vs {pb.shape}")
+    return float(np.max(np.hypot(*(pa - pb).T))) if len(pa) else 0.0
 
 
 def receivers_of(emitters: Iterable[int], n_drones: int) -> tuple[int, ...]:

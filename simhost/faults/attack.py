@@ -28,12 +28,18 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 from protocol.ids import COMPANION_COMPID, sysid_of
 from simhost.evidence import live_equals_plan
-from simhost.faults.base import Evidence, Fault, FaultContext, FaultSpecError, RowKind
+from simhost.faults.base import (
+    Evidence,
+    Fault,
+    FaultContext,
+    FaultSpecError,
+    MissionSettings,
+    RowKind,
+)
 from simhost.faults.spec import check_drone_round, parse_at
 
 if TYPE_CHECKING:
     from simhost.evidence import CaseRun
-    from simhost.mission.config import MissionConfig
 
 KINDS = ("malformed", "forged")
 
@@ -68,7 +74,7 @@ class AttackMavlink(Fault):
             raise FaultSpecError(f"{cls.option}: KIND must be malformed or forged, got {kind!r}")
         return cls(k, r, kind)
 
-    def check(self, n_drones: int, n_rounds: int, cfg: MissionConfig) -> None:
+    def check(self, n_drones: int, n_rounds: int, cfg: MissionSettings) -> None:
         check_drone_round(self, n_drones, n_rounds)
         if self.kind == "forged" and not cfg.network.signing:
             raise FaultSpecError(f"{self}: a forged attack needs --signing")

@@ -32,10 +32,53 @@ if TYPE_CHECKING:
     from simhost.conductor import Conductor, RoundPlan, RoundResult
     from simhost.events import EventLog
     from simhost.evidence import CaseRun
-    from simhost.mission.config import MissionConfig
     from simhost.router import RouterProcess
     from simhost.sensor_service import SensorService
     from simhost.vehicle import Fleet
+    from simhost.vehicle.personality import Personality
+
+
+class _Network(Protocol):
+    @property
+    def router(self) -> str | None: ...
+
+    @property
+    def signing(self) -> bool: ...
+
+
+class _Companions(Protocol):
+    @property
+    def spawn(self) -> bool: ...
+
+
+class _Fleet(Protocol):
+    def personality(self) -> Personality: ...
+
+
+class _Timing(Protocol):
+    @property
+    def mode(self) -> str: ...
+
+
+class MissionSettings(Protocol):
+    """What a fault may check of the mission it is given to (:meth:`Fault.check`): the parts of
+    :class:`simhost.mission.config.MissionConfig` the faults read. The mission owns its faults;
+    the faults never import the mission."""
+
+    @property
+    def network(self) -> _Network: ...
+
+    @property
+    def companions(self) -> _Companions: ...
+
+    @property
+    def fleet(self) -> _Fleet: ...
+
+    @property
+    def timing(self) -> _Timing: ...
+
+    @property
+    def formation(self) -> Formation: ...
 
 
 class FaultSpecError(ValueError):
@@ -210,7 +253,7 @@ class Fault:
 
     # ---- the mission -----------------------------------------------------------------------
 
-    def check(self, n_drones: int, n_rounds: int, cfg: MissionConfig) -> None:
+    def check(self, n_drones: int, n_rounds: int, cfg: MissionSettings) -> None:
         """Raise :class:`FaultSpecError` when the fault does not fit the mission."""
 
     def companion_args(self, k: int) -> tuple[str, ...]:
@@ -273,7 +316,7 @@ class FaultSet:
     def needs_router_process(self) -> bool:
         return any(f.needs_router_process for f in self.faults)
 
-    def check(self, n_drones: int, n_rounds: int, cfg: MissionConfig) -> None:
+    def check(self, n_drones: int, n_rounds: int, cfg: MissionSettings) -> None:
         for f in self.faults:
             if cfg.timing.mode not in f.timings:
                 raise FaultSpecError(

@@ -17,12 +17,18 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from simhost.evidence import live_equals_plan, target_altitudes
-from simhost.faults.base import Evidence, Fault, FaultContext, FaultSpecError, RowKind
+from simhost.faults.base import (
+    Evidence,
+    Fault,
+    FaultContext,
+    FaultSpecError,
+    MissionSettings,
+    RowKind,
+)
 from simhost.faults.vehicle_ops import companion_state
 
 if TYPE_CHECKING:
     from simhost.evidence import CaseRun
-    from simhost.mission.config import MissionConfig
 
 ORDERS = ("companions-first",)
 FLOOR_M = 2.0  # the companions' default --min-altitude-m
@@ -51,7 +57,7 @@ class BootOrder(Fault):
             raise FaultSpecError(f"{cls.option}: expected one of {ORDERS}, got {text!r}")
         return cls(str(text))
 
-    def check(self, n_drones: int, n_rounds: int, cfg: MissionConfig) -> None:
+    def check(self, n_drones: int, n_rounds: int, cfg: MissionSettings) -> None:
         if not cfg.companions.spawn:
             raise FaultSpecError(f"{self.option} needs companions started by the mission")
 

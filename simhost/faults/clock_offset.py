@@ -15,11 +15,10 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from simhost.evidence import companion_events, live_equals_plan, silent_checks
-from simhost.faults.base import Evidence, Fault, FaultSpecError, RowKind
+from simhost.faults.base import Evidence, Fault, FaultSpecError, MissionSettings, RowKind
 
 if TYPE_CHECKING:
     from simhost.evidence import CaseRun
-    from simhost.mission.config import MissionConfig
 
 _SPEC = re.compile(r"^(\d+):([+-]?\d+(?:\.\d*)?(?:[eE][+-]?\d+)?)$")
 MAX_OFFSET_S = 10.0
@@ -54,7 +53,7 @@ class ClockOffset(Fault):
             raise FaultSpecError(f"{cls.option}: |SECONDS| must be <= {MAX_OFFSET_S}, got {offset}")
         return cls(int(m.group(1)), offset)
 
-    def check(self, n_drones: int, n_rounds: int, cfg: MissionConfig) -> None:
+    def check(self, n_drones: int, n_rounds: int, cfg: MissionSettings) -> None:
         if not 0 <= self.uav < n_drones:
             raise FaultSpecError(f"{self.option} {self.text}: drone outside 0..{n_drones - 1}")
 

@@ -20,11 +20,17 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from simhost.evidence import companion_events, live_equals_plan
-from simhost.faults.base import Evidence, Fault, FaultContext, FaultSpecError, RowKind
+from simhost.faults.base import (
+    Evidence,
+    Fault,
+    FaultContext,
+    FaultSpecError,
+    MissionSettings,
+    RowKind,
+)
 
 if TYPE_CHECKING:
     from simhost.evidence import CaseRun
-    from simhost.mission.config import MissionConfig
 
 MAX_PER_KEY = 1000
 
@@ -60,7 +66,7 @@ class ZenohFuzz(Fault):
     def active(self) -> bool:
         return self.per_key != 0
 
-    def check(self, n_drones: int, n_rounds: int, cfg: MissionConfig) -> None:
+    def check(self, n_drones: int, n_rounds: int, cfg: MissionSettings) -> None:
         if not 0 <= self.per_key <= MAX_PER_KEY:
             raise FaultSpecError(f"{self.option} must be in 0..{MAX_PER_KEY}, got {self.per_key}")
         if n_drones < 3:

@@ -13,12 +13,18 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from simhost.evidence import CONVERGED_M, silent_checks
-from simhost.faults.base import Evidence, Fault, FaultContext, FaultSpecError, RowKind
+from simhost.faults.base import (
+    Evidence,
+    Fault,
+    FaultContext,
+    FaultSpecError,
+    MissionSettings,
+    RowKind,
+)
 from simhost.faults.spec import check_drone_round, parse_at
 
 if TYPE_CHECKING:
     from simhost.evidence import CaseRun
-    from simhost.mission.config import MissionConfig
 
 
 @dataclass
@@ -49,7 +55,7 @@ class MissedSlot(Fault):
             raise FaultSpecError(f"{cls.option}: expected K@SLOT, got {text!r}")
         return cls(k, r)
 
-    def check(self, n_drones: int, n_rounds: int, cfg: MissionConfig) -> None:
+    def check(self, n_drones: int, n_rounds: int, cfg: MissionSettings) -> None:
         check_drone_round(self, n_drones, n_rounds)
         if not cfg.companions.spawn:
             raise FaultSpecError(f"{self.option} needs companions started by the mission")

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 from protocol import mavlink as mav
 from simhost.evidence import FLOAT32_M, live_equals_plan
-from simhost.faults.base import Evidence, Fault, FaultContext, RowKind
+from simhost.faults.base import Evidence, Fault, FaultContext, MissionSettings, RowKind
 from simhost.faults.spec import check_drone_round
 from simhost.faults.vehicle_ops import (
     command_mode,
@@ -29,7 +29,6 @@ from simhost.faults.vehicle_ops import (
 
 if TYPE_CHECKING:
     from simhost.evidence import CaseRun
-    from simhost.mission.config import MissionConfig
 
 HOLD_S = 1.0
 
@@ -57,7 +56,7 @@ class ModeChange(Fault):
         k, r, mode = parse_at_value(cls.option, str(text))
         return cls(k, r, mode.upper() if mode else None)
 
-    def check(self, n_drones: int, n_rounds: int, cfg: MissionConfig) -> None:
+    def check(self, n_drones: int, n_rounds: int, cfg: MissionSettings) -> None:
         check_drone_round(self, n_drones, n_rounds)
         if self.mode is not None:
             cfg.fleet.personality().mode_params(self.mode)  # ValueError naming the known modes

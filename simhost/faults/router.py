@@ -14,12 +14,18 @@ import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
-from simhost.faults.base import Evidence, Fault, FaultContext, FaultSpecError, RowKind
+from simhost.faults.base import (
+    Evidence,
+    Fault,
+    FaultContext,
+    FaultSpecError,
+    MissionSettings,
+    RowKind,
+)
 from simhost.faults.spec import check_drone_round
 
 if TYPE_CHECKING:
     from simhost.evidence import CaseRun
-    from simhost.mission.config import MissionConfig
 
 
 @dataclass
@@ -49,7 +55,7 @@ class RestartRouter(Fault):
             raise FaultSpecError(f"{cls.option}: DOWN_S must be in [0, 60], got {fault.down_s}")
         return fault
 
-    def check(self, n_drones: int, n_rounds: int, cfg: MissionConfig) -> None:
+    def check(self, n_drones: int, n_rounds: int, cfg: MissionSettings) -> None:
         check_drone_round(self, None, n_rounds)
         if cfg.network.router:
             raise FaultSpecError(f"{self.option} runs its own router: do not pass --router")

@@ -17,13 +17,19 @@ from typing import TYPE_CHECKING, Any, ClassVar
 from protocol import mavlink as mav
 from protocol.ids import sysid_of
 from simhost.evidence import tlog_companion_setpoints
-from simhost.faults.base import Evidence, Fault, FaultContext, FaultSpecError, RowKind
+from simhost.faults.base import (
+    Evidence,
+    Fault,
+    FaultContext,
+    FaultSpecError,
+    MissionSettings,
+    RowKind,
+)
 from simhost.faults.spec import check_drone_round, parse_at
 from simhost.faults.vehicle_ops import command_mode, wait_companion
 
 if TYPE_CHECKING:
     from simhost.evidence import CaseRun
-    from simhost.mission.config import MissionConfig
 
 STOP_SLACK_S = 0.25  # a setpoint already on its way when the companion saw the mode
 
@@ -52,7 +58,7 @@ class RtlMidMission(Fault):
             raise FaultSpecError(f"{cls.option}: expected K@ROUND, got {text!r}")
         return cls(k, r)
 
-    def check(self, n_drones: int, n_rounds: int, cfg: MissionConfig) -> None:
+    def check(self, n_drones: int, n_rounds: int, cfg: MissionSettings) -> None:
         check_drone_round(self, n_drones, n_rounds)
 
     def altitude_exempt(self) -> dict[int, int]:

@@ -17,7 +17,14 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 from protocol import mavlink as mav
 from simhost.evidence import FLOAT32_M, live_equals_plan
-from simhost.faults.base import Evidence, Fault, FaultContext, FaultSpecError, RowKind
+from simhost.faults.base import (
+    Evidence,
+    Fault,
+    FaultContext,
+    FaultSpecError,
+    MissionSettings,
+    RowKind,
+)
 from simhost.faults.spec import check_drone_round
 from simhost.faults.vehicle_ops import (
     companion_ready,
@@ -29,7 +36,6 @@ from simhost.faults.vehicle_ops import (
 
 if TYPE_CHECKING:
     from simhost.evidence import CaseRun
-    from simhost.mission.config import MissionConfig
 
 DEFAULT_S = 1.5
 
@@ -66,7 +72,7 @@ class SetpointLoss(Fault):
             raise FaultSpecError(f"{cls.option}: SECONDS must be in (0, 30], got {seconds!r}")
         return cls(k, r, seconds)
 
-    def check(self, n_drones: int, n_rounds: int, cfg: MissionConfig) -> None:
+    def check(self, n_drones: int, n_rounds: int, cfg: MissionSettings) -> None:
         check_drone_round(self, n_drones, n_rounds)
 
     def before_round(self, r: int, ctx: FaultContext) -> None:

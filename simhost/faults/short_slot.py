@@ -16,12 +16,18 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from simhost.evidence import CONVERGED_M, next_receive_slot, position_in, silent_checks
-from simhost.faults.base import Evidence, Fault, FaultContext, FaultSpecError, RowKind
+from simhost.faults.base import (
+    Evidence,
+    Fault,
+    FaultContext,
+    FaultSpecError,
+    MissionSettings,
+    RowKind,
+)
 from simhost.faults.spec import check_drone_round
 
 if TYPE_CHECKING:
     from simhost.evidence import CaseRun
-    from simhost.mission.config import MissionConfig
     from simhost.sensor_service import PutFn
 
 _SPEC = re.compile(r"^(\d+)@(\d+)(?::(\d+(?:\.\d*)?))?$")
@@ -59,7 +65,7 @@ class ShortSlot(Fault):
         left = float(m.group(3)) if m.group(3) else 0.05
         return cls(int(m.group(1)), int(m.group(2)), left)
 
-    def check(self, n_drones: int, n_rounds: int, cfg: MissionConfig) -> None:
+    def check(self, n_drones: int, n_rounds: int, cfg: MissionSettings) -> None:
         check_drone_round(self, n_drones, n_rounds)
         if self.uav in cfg.formation.references:
             raise FaultSpecError(f"{self.option} {self.text}: FY0{self.uav} never receives")

@@ -21,13 +21,19 @@ from typing import TYPE_CHECKING, Any, ClassVar
 from protocol import mavlink as mav
 from protocol.ids import COMPANION_COMPID
 from simhost.evidence import live_equals_plan
-from simhost.faults.base import Evidence, Fault, FaultContext, FaultSpecError, RowKind
+from simhost.faults.base import (
+    Evidence,
+    Fault,
+    FaultContext,
+    FaultSpecError,
+    MissionSettings,
+    RowKind,
+)
 from simhost.faults.spec import check_drone_round
 from simhost.faults.vehicle_ops import parse_at_value
 
 if TYPE_CHECKING:
     from simhost.evidence import CaseRun
-    from simhost.mission.config import MissionConfig
 
 KINDS = ("stop", "slow", "interval")
 WATCH_S = 2.0
@@ -77,7 +83,7 @@ class GcsStreams(Fault):
             raise FaultSpecError(f"{cls.option}: KIND must be one of {KINDS}, got {kind!r}")
         return cls(k, r, kind)
 
-    def check(self, n_drones: int, n_rounds: int, cfg: MissionConfig) -> None:
+    def check(self, n_drones: int, n_rounds: int, cfg: MissionSettings) -> None:
         check_drone_round(self, n_drones, n_rounds)
 
     def __post_init__(self) -> None:

@@ -38,7 +38,9 @@ from simhost.mission.launcher import CompanionLauncher, companion_command
 from simhost.mission.network import open_zenoh
 from simhost.mission.noise import apply_hold_errors, companion_noise_args, settle_round
 from simhost.mission.planning import MissionPlan, make_plan
+from simhost.mission.reporting import build_report
 from simhost.mission.resources import raise_open_files_limit, vehicle_step_timeout_s
+from simhost.mission.silent import SilentMission
 
 
 class Mission:
@@ -64,7 +66,7 @@ class Mission:
         self.conductor: Conductor | None = None
         self.companions: CompanionLauncher | None = None
         self.fault_context: FaultContext | None = None
-        self.silent: Any = None  # simhost.mission.silent.SilentMission (--timing slotted)
+        self.silent: SilentMission | None = None  # --timing slotted
         self.signing_key: bytes | None = None
         self.signing_key_file: str | None = None
         self._stack = contextlib.ExitStack()
@@ -125,10 +127,8 @@ class Mission:
         t = time.monotonic()
         self._open_zenoh()
         if cfg.timing.slotted:
-            from simhost.mission.silent import SilentMission
-
             self.silent = SilentMission(self)
-            self.silent.start_tap()
+            self.silent.start_tap(self._stack)
         self._start_fleet()
         self._start_sensor()
         self._start_conductor()
@@ -429,7 +429,7 @@ class Mission:
         self.close()
         t = time.monotonic()
         sensor, conductor = self.sensor, self.conductor
-        rep = report.build_report(
+        rep = build_report(
             self.cfg,
             self.plan,
             self.results,

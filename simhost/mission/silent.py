@@ -22,8 +22,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import time
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -44,7 +47,40 @@ from simhost.radio_tap import RadioTap
 from simhost.silent import SilentRounds
 
 if TYPE_CHECKING:
-    from simhost.mission.lifecycle import Mission
+    from simhost.conductor import Conductor
+    from simhost.events import EventLog
+    from simhost.faults import FaultContext, FaultSet
+    from simhost.mission.config import MissionConfig
+    from simhost.mission.launcher import CompanionLauncher
+    from simhost.mission.planning import MissionPlan
+    from simhost.sensor_service import SensorService
+
+
+class SilentHost(Protocol):
+    """The mission a :class:`SilentMission` is part of, as it sees it
+    (:class:`simhost.mission.Mission` is one): the configuration and plan, the parts the
+    mission opened (each None until then), and where the silent parts record timings, results
+    and progress."""
+
+    cfg: MissionConfig
+    out: Path
+    plan: MissionPlan | None
+    session: Any  # the mission's zenoh.Session
+    signing_key: bytes | None
+    conductor: Conductor | None
+    sensor: SensorService | None
+    companions: CompanionLauncher | None
+    events: EventLog | None
+    faults: FaultSet
+    fault_context: FaultContext | None
+    results: list[RoundResult]
+    timings: dict[str, float]
+
+    say: Callable[[str], None]  # a progress line
+
+    @property
+    def n_drones(self) -> int: ...
+
 
 BRIEF_REPEAT_S = 0.25
 
@@ -84,7 +120,7 @@ def slot_minimum(explore: str, dynamics: str, predicted_xy: np.ndarray, guard_s:
 class SilentMission:
     """The silent parts of one :class:`~simhost.mission.Mission` (see the module docstring)."""
 
-    def __init__(self, mission: Mission) -> None:
+    def __init__(self, mission: SilentHost) -> None:
         self.m = mission
         cfg = mission.cfg
         self.tap: RadioTap | None = None
@@ -108,10 +144,12 @@ class SilentMission:
 
     # ---- set-up ----------------------------------------------------------------------------
 
-    def start_tap(self) -> None:
+    def start_tap(self, stack: contextlib.ExitStack) -> None:
+        """Start the radio tap in the mission's session; ``stack`` (the mission's) closes it
+        before the session closes."""
         m = self.m
         self.tap = RadioTap(m.session, m.cfg.network.run)
-        m._stack.callback(self.tap.close)  # before the session closes
+        stack.callback(self.tap.close)
         self.tap.start()
 
     def companion_args(self, k: int) -> tuple[str, ...]:
