@@ -1,25 +1,20 @@
 """The companion daemon: bearings over Zenoh in, SET_POSITION_TARGET_LOCAL_NED out.
 
 One worker thread does everything after a sample arrives (decode, check, Perceive, Explore, Judge,
-Execute, report); Zenoh callbacks only enqueue (see :mod:`companion.bus`). Per round in which the
-drone receives:
+Execute, report); Zenoh callbacks only enqueue (see :mod:`companion.bus`). :class:`Companion`
+owns its parts and hands each what it needs:
 
-1. **Perceive** the round's observation (seq 0): angles from FY00, identification of withheld
-   emitter numbers, own position fix (:mod:`companion.perceive`). Ambiguous labels: report
-   ``held_ambiguous`` and hold.
-2. **Explore** / **Judge**: the announced mode's :meth:`companion.explore.ExploreMode.live_round`
-   (registry :data:`companion.explore.EXPLORE_MODES`), with this daemon's I/O behind
-   :class:`companion.explore.RoundIO`: ``measure_at`` visits each candidate (float32 target over
-   MAVLink, then a ``probe`` get measured there, matched by track). ``probe`` runs ADNS over the
-   candidates, ``predict`` moves on the one observation. An announcement of a mode this
-   companion does not know is dropped as ``malformed``. With noise configured
-   (``CompanionConfig.noise``, ``--noise-deg``) predict rounds run the fused estimator instead
-   (:mod:`companion.fused_round`: every snapshot, fusion across rounds, the deadband), and
-   every status carries ``estimate_xy`` / ``covariance_xy``.
-3. **Execute**: gate the target (finite, within ``max_offset_m`` of the start point), send it and
-   keep streaming it; report ``done`` with target, position and error estimates.
+* the Zenoh bus (:class:`companion.bus.Bus`) and the flight controller link
+  (:class:`companion.fc.FlightController`);
+* :class:`companion.status_report.StatusReporter`: every status it publishes, the last error;
+* :class:`companion.vehicle_watch.VehicleWatch`: whether the vehicle takes targets, its hold
+  altitude and the current point;
+* :class:`companion.round_runner.RoundRunner`: one round top to bottom (Perceive, the explore
+  mode, the target gate, the send, the report), with
+  :class:`companion.fused_round.FusedRound` when bearings are noisy;
+* :class:`companion.slotted.SlottedRunner` in a silent mission (``--timing slotted``): the slot
+  clock instead of announcements.
 
-As an emitter it reports ``emitting`` and stays put (its current target keeps streaming).
 Targets are only sent while the vehicle is armed in its offboard mode (ArduPilot GUIDED, PX4
 OFFBOARD), airborne, at the hold altitude of :class:`companion.autopilot.AltitudeRule`
 (configured, announced, or settled after the climb; never below ``--min-altitude-m``); otherwise
@@ -32,37 +27,22 @@ PX4's AUTO.RTL, AUTO.LAND) make it report ``failsafe``. Bad input is dropped, co
 from __future__ import annotations
 
 import contextlib
-import math
 import queue
 import threading
-from typing import TYPE_CHECKING
+from typing import Any
 
 from companion.autopilot import AltitudeRule
-from companion.bus import Bus, Inbound, ProbeFailed
+from companion.bus import Bus, Inbound
 from companion.clock import Clock, SystemClock
 from companion.daemon_config import COUNTERS, SLOTTED_COUNTERS, TIMINGS, CompanionConfig
-from companion.explore import (
-    NO_ESTIMATE,
-    Estimate,
-    LiveRound,
-    UnknownExploreMode,
-    get_explore_mode,
-)
+from companion.explore import UnknownExploreMode, get_explore_mode
 from companion.fc import FlightController
-from companion.fused import FusedNavigator
-from companion.fused_round import FusedRounds
+from companion.fused_round import FusedRound
 from companion.logs import JsonLogger
-from companion.perceive import Ambiguous, Labelled, PerceptionError, label
-from companion.round_io import DaemonRoundIO, _Stop
-from companion.round_logic import (
-    RefusedTarget,
-    Role,
-    RoundBook,
-    check_target,
-    local_xy_of_ned,
-    role_in,
-)
-from companion.slots import SlotExpired
+from companion.round_io import _Stop
+from companion.round_logic import RoundBook
+from companion.round_runner import RoundRunner
+from companion.slotted import SlottedRunner
 from companion.status_report import StatusReporter
 from companion.vehicle_watch import VehicleWatch
 from protocol.errors import ProtocolError
@@ -73,14 +53,12 @@ from protocol.messages import (
     decode,
 )
 
-if TYPE_CHECKING:
-    from companion.slotted import SlotBudget
-
 __all__ = ["COUNTERS", "SLOTTED_COUNTERS", "TIMINGS", "Companion", "CompanionConfig", "_Stop"]
 
 
-class Companion(StatusReporter, VehicleWatch, FusedRounds):
-    """One drone's companion: lifecycle, the worker loop and its rounds (module docstring)."""
+class Companion:
+    """One drone's companion: its parts, their lifecycle and the worker loop (module
+    docstring)."""
 
     def __init__(
         self, cfg: CompanionConfig, log: JsonLogger | None = None, clock: Clock | None = None
@@ -93,7 +71,6 @@ class Companion(StatusReporter, VehicleWatch, FusedRounds):
         self.counters: dict[str, int] = dict.fromkeys(
             COUNTERS + (SLOTTED_COUNTERS if slotted else ()), 0
         )
-        self.search = cfg.search  # a silent mission's brief replaces it
         self.bus = Bus(
             cfg.run,
             cfg.uav,
@@ -112,37 +89,57 @@ class Companion(StatusReporter, VehicleWatch, FusedRounds):
         )
         self._stop = threading.Event()
         self._worker: threading.Thread | None = None
-        self._seq = 0
-        self._status = CompanionStatus(uav=cfg.uav, round=-1, state="starting", seq=0)
-        self._last_status_s = -math.inf
-        self._ready = False
-        self._left_guided = False  # seen disarmed / not GUIDED since the vehicle was last ready
-        self._ready_state = ("waiting_vehicle", "starting")
-        self._ready_mode: str | None = None  # the vehicle's mode when it was last ready
-        self._left_note: str | None = None  # why the vehicle left the offboard mode, if it did
-        self._sent_count = 0
-        self._last_sent_s: float | None = None  # when the link last sent a setpoint
-        self._announced_altitude: float | None = None
-        self.current_local_xy: tuple[float, float] | None = None
-        self.last_error: str | None = None
-        self._identify_kw = {
-            "method": cfg.identify_method,
-            "deviation_m": cfg.deviation_m,
-            "noise_std_rad": cfg.bearing_noise_std_rad,
-        }
-        self.fused = (  # noisy bearings: predict rounds run the fused estimator
-            None if cfg.noise is None else FusedNavigator(cfg.noise, cfg.formation, cfg.uav)
+        # noisy bearings: predict rounds run the fused estimator
+        self.fused = (
+            None
+            if cfg.noise is None
+            else FusedRound(cfg.noise, cfg.formation, cfg.uav, self.fc, self.log)
         )
-        if self.fused is not None:
-            # the identifiers need scipy (~1.3 s to import on a loaded core): import it now, not
-            # in the first round with withheld numbers, where ten companions importing it at
-            # once made that round late (measured: 11 s at 1 degree, round timeout 10 s)
-            from companion.localization import identify_by_consistency  # noqa: F401
-        self._slotted = None
-        if slotted:
-            from companion.slotted import SlottedRunner
+        self.reporter = StatusReporter(
+            cfg.uav, self.bus, self.fc, self.clock, self.log, self.counters, self._estimate
+        )
+        self.watch = VehicleWatch(
+            self.fc, self.clock, self.log, self.counters, self.reporter, cfg.status_period_s
+        )
+        self.rounds = RoundRunner(
+            cfg,
+            fc=self.fc,
+            bus=self.bus,
+            clock=self.clock,
+            log=self.log,
+            counters=self.counters,
+            book=self.book,
+            reporter=self.reporter,
+            watch=self.watch,
+            fused=self.fused,
+            stopping=self._stop.is_set,
+        )
+        self.slotted = (
+            SlottedRunner(
+                cfg,
+                bus=self.bus,
+                fc=self.fc,
+                clock=self.clock,
+                log=self.log,
+                counters=self.counters,
+                book=self.book,
+                reporter=self.reporter,
+                watch=self.watch,
+                rounds=self.rounds,
+            )
+            if slotted
+            else None
+        )
 
-            self._slotted = SlottedRunner(self)
+    def _estimate(self) -> dict[str, Any]:
+        """The fused estimate fields of every status (none for a noise-free companion)."""
+        if self.fused is None:
+            return {}
+        return self.fused.status_fields(self.watch.current_local_xy)
+
+    @property
+    def status(self) -> CompanionStatus:
+        return self.reporter.status
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
@@ -160,9 +157,8 @@ class Companion(StatusReporter, VehicleWatch, FusedRounds):
         )
         self.bus.open()
         self.fc.start()
-        self._publish(state="waiting_vehicle", detail="waiting for the vehicle's heartbeat")
-        loop = self._slotted.loop if self._slotted is not None else self._loop
-        self._worker = threading.Thread(target=loop, name="companion-worker", daemon=True)
+        self.reporter.publish(state="waiting_vehicle", detail="waiting for the vehicle's heartbeat")
+        self._worker = threading.Thread(target=self._loop, name="companion-worker", daemon=True)
         self._worker.start()
 
     def stop(self) -> None:
@@ -178,50 +174,57 @@ class Companion(StatusReporter, VehicleWatch, FusedRounds):
         if w is not None and w is not threading.current_thread():
             w.join(timeout_s)
         with contextlib.suppress(Exception):
-            self._publish(state="stopped", detail="stopping")
+            self.reporter.publish(state="stopped", detail="stopping")
         self.fc.close()
         self.bus.close()
-        self.log.info("stopped", counters=self._all_counters())
+        self.log.info("stopped", counters=self.reporter.all_counters())
 
     # ------------------------------------------------------------------ worker
     def _loop(self) -> None:
+        """The worker: one sample at a time from the bus's queue, the vehicle followed every
+        iteration; a silent mission's runner takes the samples and follows its slot clock."""
+        slotted = self.slotted
+        handle = self._handle if slotted is None else slotted.handle
         while not self._stop.is_set():
+            wait_s = 0.05 if slotted is None else slotted.wait_s()
             try:
-                item: Inbound | None = self.bus.inbox.get(timeout=0.05)
+                item: Inbound | None = self.bus.inbox.get(timeout=wait_s)
             except queue.Empty:
                 item = None
             try:
-                self._tick()
+                self.watch.tick()
                 if item is not None:
-                    self._handle(item)
+                    handle(item)
+                if slotted is not None:
+                    slotted.on_clock()
             except _Stop:
                 break
             except Exception as exc:  # never let one sample kill the daemon
                 self.counters["rounds_failed"] += 1
-                self.last_error = f"internal: {type(exc).__name__}: {exc}"[:500]
+                self.reporter.error(f"internal: {type(exc).__name__}: {exc}")
                 self.log.error("internal_error", error=repr(exc))
 
     def _handle(self, item: Inbound) -> None:
+        """One sample of an announced mission: a round announcement or an observation."""
         n = self.cfg.formation.n_drones
+        reject = self.reporter.reject
         if item.kind == "round":
             try:
                 ann = decode(item.payload, RoundAnnouncement, n_drones=n)
             except ProtocolError as exc:
-                self._reject("malformed", str(exc), key=item.key, field=exc.field)
+                reject("malformed", str(exc), key=item.key, field=exc.field)
                 return
             try:
                 get_explore_mode(ann.explore)
             except UnknownExploreMode as exc:
-                self._reject(
-                    "malformed", f"round {ann.round}: {exc}", key=item.key, field="explore"
-                )
+                reject("malformed", f"round {ann.round}: {exc}", key=item.key, field="explore")
                 return
             v = self.book.on_announcement(ann)
             if not v.accept:
-                self._reject(v.counter or "malformed", v.reason, key=item.key, round=ann.round)
+                reject(v.counter or "malformed", v.reason, key=item.key, round=ann.round)
                 return
-            self._note_altitude(ann)
-            self._on_announcement(ann)
+            self.watch.note_altitude(ann)
+            self.rounds.announce(ann)
             early = self.book.take_early()
             if early is not None:
                 self._on_observation(early)
@@ -229,243 +232,15 @@ class Companion(StatusReporter, VehicleWatch, FusedRounds):
             try:
                 obs = decode(item.payload, BearingObservation, n_drones=n)
             except ProtocolError as exc:
-                self._reject("malformed", str(exc), key=item.key, field=exc.field)
+                reject("malformed", str(exc), key=item.key, field=exc.field)
                 return
             self._on_observation(obs)
-
-    def _on_announcement(self, ann: RoundAnnouncement) -> None:
-        role = role_in(ann, self.cfg.uav)
-        if self.fused is not None:  # every round advances the covariance model
-            me = (self.cfg.uav,) if role is Role.EMITTER else ()
-            self.fused.note_round(ann.round, (*ann.emitters, *me))
-        self.log.info(
-            "round",
-            round=ann.round,
-            role=role.value,
-            emitters=ann.emitters,
-            explore=ann.explore,
-            k_outer=ann.k_outer,
-        )
-        if role is Role.EMITTER:
-            self.counters["rounds_emitting"] += 1
-            self._report_round(ann, "emitting", detail="emitter this round: holding position")
-        elif role is Role.RECEIVER:
-            self._publish(
-                round=ann.round,
-                state="busy" if self._ready else self._ready_state[0],
-                detail="waiting for the round's observation"
-                if self._ready
-                else self._ready_state[1],
-                probes=0,
-            )
-        else:
-            self._publish(
-                round=ann.round,
-                state="idle" if self._ready else self._ready_state[0],
-                detail="not part of this round",
-            )
 
     def _on_observation(self, obs: BearingObservation) -> None:
         v = self.book.on_observation(obs)
         if not v.accept:
-            self._reject(v.counter or "malformed", v.reason, round=obs.round, seq=obs.seq)
+            self.reporter.reject(v.counter or "malformed", v.reason, round=obs.round, seq=obs.seq)
             return
         ann = self.book.current
         assert ann is not None and ann.round == obs.round
-        self._run_round(ann, obs)
-
-    # ------------------------------------------------------------------ one round
-    def _run_round(
-        self,
-        ann: RoundAnnouncement,
-        obs: BearingObservation,
-        budget: SlotBudget | None = None,
-    ) -> None:
-        """Perceive, explore, gate, send, report one round. ``budget`` (silent missions) holds
-        the round when its slot has too little time left for the work or the move, and waits
-        for the move to settle before the report."""
-        cfg = self.cfg
-        self._tick()
-        if not self._ready or self.current_local_xy is None or self.down_m is None:
-            state, why = self._ready_state
-            if state == "failsafe":  # not a wait: this round is reported as not flown
-                self.counters["rounds_failsafe"] += 1
-                self._report_round(ann, "failsafe", detail=f"round {ann.round} not flown: {why}")
-                return
-            self.counters["rounds_not_ready"] += 1
-            self.book.release(ann.round)  # a re-send of this round is taken once ready
-            state, why = self._ready_state
-            self._publish(round=ann.round, state=state, detail=f"round {ann.round} skipped: {why}")
-            self.log.warning("round_skipped", round=ann.round, state=state, why=why)
-            return
-        if cfg.explore is not None and ann.explore != cfg.explore:
-            self.counters["rounds_failed"] += 1
-            self._report_round(
-                ann,
-                "held_error",
-                detail=f"round explores by {ann.explore}, this companion by {cfg.explore}",
-            )
-            return
-        t0 = self.clock.monotonic()
-        start = self.current_local_xy
-        mode = get_explore_mode(ann.explore)
-        if budget is not None:
-            try:
-                budget.check_start(mode.name)
-            except SlotExpired as exc:
-                self._held_late(ann, exc, start, budget)
-                return
-        if self.fused is not None and mode.name == "predict" and ann.hidden_emitters == 0:
-            try:
-                self._run_fused(ann, obs, None, start, budget)
-            except PerceptionError as exc:
-                self.counters["rounds_failed"] += 1
-                self.last_error = f"perceive: {exc}"[:500]
-                self.log.error("round_failed", round=ann.round, error=str(exc))
-                self._report_round(ann, "held_error", detail=str(exc)[:500])
-            return
-        try:
-            lab = label(obs, ann, cfg.uav, cfg.formation, **self._identify_kw)
-        except Ambiguous as exc:
-            if self.fused is not None and mode.name == "predict":
-                lab = self._resolve_fused(ann, obs, exc, start)
-                if lab is not None:
-                    self._run_fused(ann, obs, lab, start, budget)
-                    return
-            self.counters["rounds_ambiguous"] += 1
-            self.log.warning("round_ambiguous", round=ann.round, why=exc.why)
-            self._report_round(
-                ann,
-                "held_ambiguous",
-                identification={"ambiguous": True, **exc.details},
-                detail=exc.why[:500],
-            )
-            return
-        except PerceptionError as exc:
-            self.counters["rounds_failed"] += 1
-            self.last_error = f"perceive: {exc}"[:500]
-            self.log.error("round_failed", round=ann.round, error=str(exc))
-            self._report_round(ann, "held_error", detail=str(exc)[:500])
-            return
-        if self.fused is not None and mode.name == "predict":
-            self._run_fused(ann, obs, lab, start, budget)
-            return
-        rnd = LiveRound(
-            uav=cfg.uav,
-            round=ann.round,
-            k_outer=ann.k_outer,
-            start_local_xy=start,
-            labelled=lab,
-            formation=cfg.formation,
-            search=self.search,
-        )
-        io = DaemonRoundIO(self, ann, lab, budget)
-        probes = 0
-        try:
-            outcome = mode.live_round(rnd, io)
-            target, probes = outcome.target_local_xy, outcome.probes
-            check_target(target, self.down_m, cfg.max_offset_m)
-            if budget is not None:
-                budget.check_move(target)
-        except SlotExpired as exc:
-            self._held_late(ann, exc, start, budget, probes=io.probes, lab=lab, est=io.estimate)
-            return
-        except RefusedTarget as exc:
-            self.counters["refused_targets"] += 1
-            self.last_error = str(exc)[:500]
-            self.log.error("target_refused", round=ann.round, target=exc.target, why=exc.why)
-            self._hold(start, budget)
-            self._report_round(
-                ann,
-                "held_refused",
-                detail=str(exc)[:500],
-                probes=probes,
-                identification=lab.identification,
-                position_estimate_xy=io.estimate.position_xy,
-                error_estimate_m=io.estimate.error_m,
-            )
-            return
-        except _Stop:
-            raise
-        except (ProbeFailed, PerceptionError, ProtocolError, ValueError) as exc:
-            self.counters["rounds_failed"] += 1
-            self.last_error = f"{type(exc).__name__}: {exc}"[:500]
-            self.log.error("round_failed", round=ann.round, error=str(exc))
-            self._hold(start, budget)
-            self._report_round(
-                ann,
-                "held_error",
-                detail=str(exc)[:500],
-                probes=probes,
-                identification=lab.identification,
-            )
-            return
-        try:
-            sent = self.fc.send_target(target, self.down_m)
-        except RefusedTarget as exc:  # the altitude rule (landed meanwhile, below the floor)
-            self.counters["refused_targets"] += 1
-            self.last_error = str(exc)[:500]
-            self.log.error("target_refused", round=ann.round, target=exc.target, why=exc.why)
-            self._report_round(ann, "held_refused", detail=str(exc)[:500], probes=probes)
-            return
-        elapsed_ms = round(1e3 * (self.clock.monotonic() - t0), 3)
-        self.current_local_xy = local_xy_of_ned(sent)
-        self.counters["rounds_done"] += 1
-        est = mode.estimate_after_send(rnd, outcome)
-        self.log.info(
-            "target_sent", round=ann.round, target_ned=sent, probes=probes, elapsed_ms=elapsed_ms
-        )
-        detail = None if budget is None else budget.finish(mode.name, sent)
-        self._report_round(
-            ann,
-            "done",
-            probes=probes,
-            identification=lab.identification,
-            position_estimate_xy=est.position_xy,
-            error_estimate_m=est.error_m,
-            detail=detail,
-        )
-
-    def _held_late(
-        self,
-        ann: RoundAnnouncement,
-        exc: SlotExpired,
-        start: tuple[float, float],
-        budget: SlotBudget,
-        *,
-        probes: int = 0,
-        lab: Labelled | None = None,
-        est: Estimate = NO_ESTIMATE,
-    ) -> None:
-        """Too little of the slot left: back to (or stay at) the start point, report
-        ``held_late``. Never a half move: the round's target is not sent."""
-        self.counters["rounds_late"] = self.counters.get("rounds_late", 0) + 1
-        self.log.warning(
-            "round_held_late",
-            round=ann.round,
-            what=exc.what,
-            needed_s=round(exc.needed_s, 4),
-            left_s=round(exc.left_s, 4),
-            probes=probes,
-        )
-        self._hold(start, budget)
-        self._report_round(
-            ann,
-            "held_late",
-            detail=str(exc)[:500],
-            probes=probes,
-            identification=None if lab is None else lab.identification,
-            position_estimate_xy=est.position_xy,
-            error_estimate_m=est.error_m,
-        )
-
-    def _hold(self, local_xy: tuple[float, float], budget: SlotBudget | None = None) -> None:
-        """Go back to (or stay at) the round's start point, if it passes the gate; in a silent
-        mission (``budget``) wait until the vehicle is seen there."""
-        if self.fc.current_target is None or self.down_m is None:
-            return
-        with contextlib.suppress(RefusedTarget, ValueError):
-            check_target(local_xy, self.down_m, self.cfg.max_offset_m)
-            sent = self.fc.send_target(local_xy, self.down_m)
-            if budget is not None:
-                budget.settle(sent)
+        self.rounds.run(ann, obs)

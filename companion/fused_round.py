@@ -1,6 +1,7 @@
-"""A noisy predict round in the daemon (a mixin of :class:`companion.daemon.Companion`): the
-round's snapshots through :class:`companion.fused.FusedNavigator`, then the gate, the target
-and the report with the estimate and its covariance (docs/noise.md, "Live missions").
+"""A noisy predict round in the daemon (:class:`FusedRound`): the round's snapshots through
+:class:`companion.fused.FusedNavigator`, giving the target (or a hold inside the deadband) and
+the estimate fields the report carries (docs/noise.md, "Live missions"); the round runner
+(:class:`companion.round_runner.RoundRunner`) gates, sends and reports it.
 
 The local position of the snapshots is the point the vehicle holds (its last target, exact)
 or, when its position wanders (``--hover-error-m``, ``--odometry-drift-m-per-round``), a fresh
@@ -11,22 +12,20 @@ estimate's uncertainty is not flown); the estimate is kept either way.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from companion.fused import FusedNavigator, labelled_snapshots
 from companion.perceive import Ambiguous, Labelled, PerceptionError
-from companion.round_logic import RefusedTarget, check_target, local_xy_of_ned
-from companion.slots import SlotExpired
-from companion.status_report import _cov_rows
 from protocol.messages import BearingObservation, RoundAnnouncement
 
 if TYPE_CHECKING:
-    from companion.daemon_config import CompanionConfig
+    from companion.estimation.receiver import NoiseModel
     from companion.fc import FlightController
     from companion.logs import JsonLogger
-    from companion.slotted import SlotBudget
+    from protocol.geometry import Formation
 
 
 def named_snapshots(obs: BearingObservation, ann: RoundAnnouncement) -> list[dict[int, float]]:
@@ -46,38 +45,69 @@ def named_snapshots(obs: BearingObservation, ann: RoundAnnouncement) -> list[dic
     return out
 
 
-class FusedRounds:
-    """The daemon's fused predict round (state on :class:`companion.daemon.Companion`)."""
+def cov_rows(cov: Any) -> tuple[tuple[float, float], tuple[float, float]]:
+    """A 2x2 covariance as the status carries it (rows, exactly symmetric)."""
+    a, b, d = float(cov[0][0]), 0.5 * (float(cov[0][1]) + float(cov[1][0])), float(cov[1][1])
+    return ((a, b), (b, d))
 
-    cfg: CompanionConfig
-    log: JsonLogger
-    fc: FlightController
-    counters: dict[str, int]
-    last_error: str | None
-    current_local_xy: tuple[float, float] | None
-    fused: FusedNavigator | None
 
-    def _report_round(self, ann: RoundAnnouncement, state: str, **changes: Any) -> None:
-        raise NotImplementedError  # StatusReporter's
+@dataclass(frozen=True)
+class FusedOutcome:
+    """What the fused estimator made of a round: the target to fly (None: the step is inside the
+    estimate's uncertainty, the drone holds), the report's estimate fields and its detail."""
 
-    def _hold(self, local_xy: tuple[float, float], budget: SlotBudget | None = None) -> None:
-        raise NotImplementedError  # Companion's
+    target_local_xy: tuple[float, float] | None
+    fields: dict[str, Any]
+    what: str
 
-    @property
-    def down_m(self) -> float | None:
-        raise NotImplementedError  # StatusReporter's
+
+class FusedRound:
+    """The fused estimator of one noisy companion between and in its rounds: ``noise`` and
+    ``formation`` configure it, ``fc`` gives a fresh position when the vehicle wanders, ``log``
+    records each round."""
+
+    def __init__(
+        self,
+        noise: NoiseModel,
+        formation: Formation,
+        uav: int,
+        fc: FlightController,
+        log: JsonLogger,
+    ) -> None:
+        self._noise = noise
+        self._formation = formation
+        self._uav = uav
+        self._fc = fc
+        self._log = log
+        self.nav = FusedNavigator(noise, formation, uav)
+        # the identifiers need scipy (~1.3 s to import on a loaded core): import it now, not in
+        # the first round with withheld numbers, where ten companions importing it at once
+        # made that round late (measured: 11 s at 1 degree, round timeout 10 s)
+        from companion.localization import identify_by_consistency  # noqa: F401
+
+    def note_round(self, rnd: int, emitters: tuple[int, ...]) -> None:
+        """Every announced round advances the covariance model (whatever this drone's role)."""
+        self.nav.note_round(rnd, emitters)
+
+    def status_fields(self, here: tuple[float, float] | None) -> dict[str, Any]:
+        """``estimate_xy`` / ``covariance_xy`` at the vehicle's current point ``here`` (every
+        status of a noisy companion carries them; none before there is a point)."""
+        if here is None:
+            return {}
+        xy, cov = self.nav.position_xy(here)
+        return {"estimate_xy": tuple(map(float, xy)), "covariance_xy": cov_rows(cov)}
 
     def _snapshot_local_xy(self, start: tuple[float, float]) -> tuple[float, float]:
-        noise = self.cfg.noise
-        if noise is None or (noise.hover_std_m <= 0 and noise.odometry_drift_m <= 0):
+        noise = self._noise
+        if noise.hover_std_m <= 0 and noise.odometry_drift_m <= 0:
             return start
-        fresh = self.fc.fresh_position_local()
+        fresh = self._fc.fresh_position_local()
         if fresh is None:
-            self.log.warning("position_not_fresh", using="held target")
+            self._log.warning("position_not_fresh", using="held target")
             return start
         return fresh
 
-    def _resolve_fused(
+    def resolve(
         self,
         ann: RoundAnnouncement,
         obs: BearingObservation,
@@ -86,11 +116,9 @@ class FusedRounds:
     ) -> Labelled | None:
         """An ambiguous identification settled by the fused prior, or only its agreed labels
         (:meth:`companion.fused.FusedNavigator.resolve`); None: hold."""
-        fused = self.fused
-        assert fused is not None
         named = {b.track: b.emitter for b in obs.bearings if b.emitter is not None}
         cands = [{**named, **c} for c in exc.candidates]
-        got = fused.resolve(ann.round, obs.snapshots, cands, self._snapshot_local_xy(start))
+        got = self.nav.resolve(ann.round, obs.snapshots, cands, self._snapshot_local_xy(start))
         if got is None:
             return None
         labels, how = got
@@ -101,54 +129,49 @@ class FusedRounds:
             "candidates_fitting": len(cands),
             "labels": {str(t): e for t, e in sorted(labels.items())},
         }
-        self.log.info("round_resolved", round=ann.round, how=how, labels=record["labels"])
+        self._log.info("round_resolved", round=ann.round, how=how, labels=record["labels"])
         return Labelled((), np.zeros(0), labels, {}, record)
 
-    def _run_fused(
+    def snapshots(
+        self, ann: RoundAnnouncement, obs: BearingObservation, lab: Labelled | None
+    ) -> tuple[list[dict[int, float]], dict[str, Any] | None]:
+        """The round's snapshots by emitter and the identification record. ``lab`` None: every
+        bearing names its emitter (no emitter withheld), so each snapshot is used as it is, a
+        missed signal simply absent (the sim's way; ``label`` would refuse an observation with a
+        bearing missing); :class:`PerceptionError` if one names no announced emitter."""
+        if lab is None:
+            return named_snapshots(obs, ann), None
+        self.nav.note_round(ann.round, (*ann.emitters, *lab.labels.values()))
+        return labelled_snapshots(obs.snapshots, lab.labels), lab.identification
+
+    def fuse(
         self,
         ann: RoundAnnouncement,
-        obs: BearingObservation,
-        lab: Labelled | None,
+        snaps: list[dict[int, float]],
+        ident: dict[str, Any] | None,
         start: tuple[float, float],
-        budget: SlotBudget | None,
-    ) -> None:
-        """The fused predict round. ``lab`` None: every bearing names its emitter (no emitter
-        withheld), so each snapshot is used as it is, a missed signal simply absent (the sim's
-        way; ``label`` would refuse an observation with a bearing missing)."""
-        fused = self.fused
-        assert fused is not None and self.down_m is not None
-        if lab is None:
-            snaps = named_snapshots(obs, ann)
-            ident = None
-        else:
-            fused.note_round(ann.round, (*ann.emitters, *lab.labels.values()))
-            snaps = labelled_snapshots(obs.snapshots, lab.labels)
-            ident = lab.identification
+    ) -> FusedOutcome:
+        """Fuse the round's snapshots, taken at the vehicle's point (``start``, the held target,
+        or a fresh position when it wanders); ValueError for a degenerate fix the fusion could
+        not absorb."""
         local = self._snapshot_local_xy(start)
-        try:
-            step = fused.receive(ann.round, snaps, local, start)
-        except ValueError as exc:  # a degenerate fix the fusion could not absorb
-            self.counters["rounds_failed"] += 1
-            self.last_error = f"fused: {type(exc).__name__}: {exc}"[:500]
-            self.log.error("round_failed", round=ann.round, error=str(exc))
-            self._report_round(ann, "held_error", detail=str(exc)[:500], identification=ident)
-            return
+        step = self.nav.receive(ann.round, snaps, local, start)
         res, dec = step.result, step.decision
         xy = (float(step.estimate_xy[0]), float(step.estimate_xy[1]))
-        desired = self.cfg.formation.all_desired_xy()[self.cfg.uav]
-        est_fields: dict[str, Any] = {
+        desired = self._formation.all_desired_xy()[self._uav]
+        fields: dict[str, Any] = {
             "identification": ident,
             "position_estimate_xy": xy,
             "error_estimate_m": math.hypot(xy[0] - desired[0], xy[1] - desired[1]),
             "estimate_xy": xy,
-            "covariance_xy": _cov_rows(step.cov_m2),
+            "covariance_xy": cov_rows(step.cov_m2),
         }
         what = (
             f"fused ({res.status}, {len(snaps)} snapshots): "
             + (f"step {dec.step_m:.3g} m" if dec.moved else f"held, step {dec.step_m:.3g} m")
             + f" = {dec.mahalanobis:.3g} sigma"
         )
-        self.log.info(
+        self._log.info(
             "fused_round",
             round=ann.round,
             status=res.status,
@@ -160,33 +183,4 @@ class FusedRounds:
             local_xy=list(local),
         )
         target = (float(dec.target_local_xy[0]), float(dec.target_local_xy[1]))
-        try:
-            if dec.moved:
-                check_target(target, self.down_m, self.cfg.max_offset_m)
-                if budget is not None:
-                    budget.check_move(target)
-        except SlotExpired as exc:
-            self._hold(start, budget)
-            self._report_round(ann, "held_late", detail=str(exc)[:500], **est_fields)
-            return
-        except RefusedTarget as exc:
-            self.counters["refused_targets"] += 1
-            self.last_error = str(exc)[:500]
-            self.log.error("target_refused", round=ann.round, target=exc.target, why=exc.why)
-            self._hold(start, budget)
-            self._report_round(ann, "held_refused", detail=str(exc)[:500], **est_fields)
-            return
-        if dec.moved:
-            try:
-                sent = self.fc.send_target(target, self.down_m)
-            except RefusedTarget as exc:
-                self.counters["refused_targets"] += 1
-                self.last_error = str(exc)[:500]
-                self._report_round(ann, "held_refused", detail=str(exc)[:500], **est_fields)
-                return
-            self.current_local_xy = local_xy_of_ned(sent)
-            self.log.info("target_sent", round=ann.round, target_ned=sent, probes=0)
-            if budget is not None:
-                what = budget.finish("predict", sent) or what
-        self.counters["rounds_done"] += 1
-        self._report_round(ann, "done", detail=what[:500], **est_fields)
+        return FusedOutcome(target if dec.moved else None, fields, what)

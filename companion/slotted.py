@@ -10,7 +10,7 @@ mode, ``uav/<k>/onboard/probe``) and writes its status to its log and to
 
 * **emitter**: report ``emitting`` (locally) and hold;
 * **receiver**: take the first observation of slot r from its sensor, then run the daemon's own
-  round (:meth:`companion.daemon.Companion._run_round`: Perceive, the explore mode, the target
+  round (:meth:`companion.round_runner.RoundRunner.run`: Perceive, the explore mode, the target
   gate, the send) with a :class:`SlotBudget`, which holds the round (``held_late``, never a half
   move) when too little of the slot is left for the round's work, a probe or the move, and waits
   until the vehicle is seen settled before the report. No observation by the slot's deadline:
@@ -21,19 +21,21 @@ that passed without it are logged (``slot_missed``) and counted (``slots_missed`
 of an earlier slot, or of one already acted on (the sensor repeats them during the slot), are
 counted ``observations_unused`` and dropped.
 
-Runs on the daemon's one worker thread (it replaces :meth:`Companion._loop`) and calls
-``_tick`` every iteration exactly as the announced loop does.
+Runs on the daemon's one worker thread: :class:`companion.daemon.Companion`'s loop hands it
+every sample (:meth:`SlottedRunner.handle`), asks it how long to wait (:meth:`SlottedRunner.wait_s`)
+and lets it follow its clock (:meth:`SlottedRunner.on_clock`).
 """
 
 from __future__ import annotations
 
 import math
-import queue
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from companion.bus import Inbound
 from companion.explore import UnknownExploreMode, get_explore_mode
 from companion.slots import (
+    MoveModel,
     SlotMission,
     check_time,
     missed_slots,
@@ -43,58 +45,94 @@ from protocol.errors import ProtocolError
 from protocol.messages import BearingObservation, MissionBrief, RoundAnnouncement, decode
 
 if TYPE_CHECKING:
-    from companion.daemon import Companion
+    from companion.bus import Bus, Inbound
+    from companion.clock import Clock
+    from companion.daemon_config import CompanionConfig
+    from companion.fc import FlightController
+    from companion.logs import JsonLogger
+    from companion.round_logic import RoundBook
+    from companion.round_runner import RoundRunner
+    from companion.status_report import StatusReporter
+    from companion.vehicle_watch import VehicleWatch
 
 SETTLE_TOL_M = 0.01  # seen settled: within 1 cm of the target ...
 SETTLE_SPEED_MPS = 0.05  # ... and slower than 5 cm/s
 PROBE_HISTORY = 20  # probe durations the per-probe estimate looks back on
 
 
-class SlotBudget:
-    """The deadline of one receiver's round in slot ``slot`` (the daemon's hooks, see
-    :meth:`companion.daemon.Companion._run_round`). Times are the companion's wall clock."""
+@dataclass
+class SlotHistory:
+    """What the last rounds of a silent mission took: work per explore mode, the recent probes."""
 
-    def __init__(self, runner: SlottedRunner, slot: int, start_s: float, deadline_s: float) -> None:
-        self._r = runner
-        self._c = runner.c
+    work_s: dict[str, list[float]] = field(default_factory=dict)
+    probe_s: list[float] = field(default_factory=list)
+
+
+class SlotBudget:
+    """The deadline of one receiver's round in slot ``slot`` (the round runner's hooks, see
+    :meth:`companion.round_runner.RoundRunner.run`). Times are the companion's wall clock; the
+    estimates come from ``history`` (and go back to it), the vehicle's place from ``fc`` (else
+    ``current_xy()``, the companion's current point), flight times from ``move``."""
+
+    def __init__(
+        self,
+        history: SlotHistory,
+        slot: int,
+        start_s: float,
+        deadline_s: float,
+        *,
+        clock: Clock,
+        fc: FlightController,
+        move: MoveModel,
+        log: JsonLogger,
+        counters: dict[str, int],
+        current_xy: Callable[[], tuple[float, float] | None],
+    ) -> None:
+        self._h = history
+        self._clock = clock
+        self._fc = fc
+        self._move = move
+        self._log = log
+        self._counters = counters
         self.slot = slot
         self.deadline_s = deadline_s
-        self._t_start = self._c.clock.monotonic()
-        self.started_s = self._c.clock.wall() - start_s  # into the slot (own clock) at the start
+        self._t_start = clock.monotonic()
+        self.started_s = clock.wall() - start_s  # into the slot (own clock) at the start
         self._last_probe_s: float | None = None
-        self._start_xy = self._c.current_local_xy
+        self._current_xy = current_xy  # the companion's current point
+        self._start_xy = current_xy()
 
     def left_s(self) -> float:
-        return self.deadline_s - self._c.clock.wall()
+        return self.deadline_s - self._clock.wall()
 
     def _check(self, what: str, needed_s: float) -> None:
-        check_time(self.slot, what, self._c.clock.wall(), self.deadline_s, needed_s)
+        check_time(self.slot, what, self._clock.wall(), self.deadline_s, needed_s)
 
     def _vehicle_xy(self) -> tuple[float, float] | None:
-        pos = self._c.fc.position_local()
+        pos = self._fc.position_local()
         if pos is not None:
             return pos[0]
-        return self._c.current_local_xy
+        return self._current_xy()
 
     def check_start(self, mode: str) -> None:
         """May the round's work start? It needs what this mode's last rounds took (median) plus
         seeing a move settled."""
-        needed = work_estimate_s(self._r.work_s.get(mode, ())) + self._c.cfg.move_model.move_s(0)
+        needed = work_estimate_s(self._h.work_s.get(mode, ())) + self._move.move_s(0)
         self._check(f"a {mode} round (typically {needed:.3f} s)", needed)
 
     def check_probe(self, candidate_local_xy: tuple[float, float]) -> None:
         """May one more probe start? It needs the slowest of the recent probes, the flight there
         and, should the round then be held, the flight back to the start point."""
-        now = self._c.clock.monotonic()
+        now = self._clock.monotonic()
         if self._last_probe_s is not None:
-            self._r.probe_s.append(now - self._last_probe_s)
-            del self._r.probe_s[:-PROBE_HISTORY]
+            self._h.probe_s.append(now - self._last_probe_s)
+            del self._h.probe_s[:-PROBE_HISTORY]
         self._last_probe_s = now
-        model = self._c.cfg.move_model
+        model = self._move
         here = self._vehicle_xy() or candidate_local_xy
         back = self._start_xy or candidate_local_xy
         needed = (
-            max(self._r.probe_s, default=0.0)
+            max(self._h.probe_s, default=0.0)
             + model.margin * model.flight_s(_dist(here, candidate_local_xy))
             + model.move_s(_dist(candidate_local_xy, back))
         )
@@ -104,19 +142,19 @@ class SlotBudget:
         """The probe's timeout: the default, but never past what leaves time to fly back to the
         start point before the deadline (at least 10 ms)."""
         back = self._start_xy or candidate_local_xy
-        way_back = self._c.cfg.move_model.move_s(_dist(candidate_local_xy, back))
+        way_back = self._move.move_s(_dist(candidate_local_xy, back))
         return max(0.01, min(default_s, self.left_s() - way_back))
 
     def check_move(self, target_local_xy: tuple[float, float]) -> None:
         """May the round's move start? Flight time from where the vehicle is, plus settling."""
         here = self._vehicle_xy() or target_local_xy
         d = _dist(here, target_local_xy)
-        self._check(f"a move of {d:.3f} m", self._c.cfg.move_model.move_s(d))
+        self._check(f"a move of {d:.3f} m", self._move.move_s(d))
 
     def settle(self, target_ned: tuple[float, float, float]) -> float | None:
         """Wait (until the deadline) until LOCAL_POSITION_NED shows the vehicle at ``target_ned``
         and at rest; seconds it took, or None when not seen settled in time."""
-        t = self._c.clock.monotonic()
+        t = self._clock.monotonic()
 
         def settled(st: Any) -> bool:
             p, v = st.position_ned, st.velocity_ned
@@ -127,22 +165,21 @@ class SlotBudget:
             return v is None or math.hypot(*v) <= SETTLE_SPEED_MPS
 
         try:
-            self._c.fc.link.wait_state(settled, max(self.left_s(), 0.0))
+            self._fc.link.wait_state(settled, max(self.left_s(), 0.0))
         except TimeoutError:
             return None
-        return self._c.clock.monotonic() - t
+        return self._clock.monotonic() - t
 
     def finish(self, mode: str, sent_ned: tuple[float, float, float]) -> str:
         """After the send: record the round's work time, wait for the move to settle; the
         ``done`` report's detail."""
-        work = self._c.clock.monotonic() - self._t_start
-        hist = self._r.work_s.setdefault(mode, [])
+        work = self._clock.monotonic() - self._t_start
+        hist = self._h.work_s.setdefault(mode, [])
         hist.append(work)
         del hist[:-20]
         settle_s = self.settle(sent_ned)
         left = self.left_s()
-        c = self._c
-        c.log.info(
+        self._log.info(
             "slot_work",
             round=self.slot,
             started_s=round(self.started_s, 4),
@@ -151,8 +188,8 @@ class SlotBudget:
             left_s=round(left, 4),
         )
         if settle_s is None:
-            c.counters["moves_unsettled"] = c.counters.get("moves_unsettled", 0) + 1
-            c.log.error("move_unsettled", round=self.slot, target_ned=sent_ned)
+            self._counters["moves_unsettled"] = self._counters.get("moves_unsettled", 0) + 1
+            self._log.error("move_unsettled", round=self.slot, target_ned=sent_ned)
             return f"slot {self.slot}: move not seen settled by the deadline"
         return (
             f"slot {self.slot}: work {work:.3f} s, settled {settle_s:.3f} s later, "
@@ -165,48 +202,52 @@ def _dist(a: tuple[float, float], b: tuple[float, float]) -> float:
 
 
 class SlottedRunner:
-    """The silent mission loop of one companion (see the module docstring)."""
+    """The silent mission of one companion (see the module docstring). It reads the bus's
+    mission brief and bearings (``bus``), keeps the slots on ``clock``, runs each receiving
+    slot's round through ``rounds`` with a :class:`SlotBudget`, reports through ``reporter``
+    and counts in ``counters``; ``book`` is the companion's round book, ``watch`` its vehicle
+    watch."""
 
-    def __init__(self, companion: Companion) -> None:
-        self.c = companion
+    def __init__(
+        self,
+        cfg: CompanionConfig,
+        *,
+        bus: Bus,
+        fc: FlightController,
+        clock: Clock,
+        log: JsonLogger,
+        counters: dict[str, int],
+        book: RoundBook,
+        reporter: StatusReporter,
+        watch: VehicleWatch,
+        rounds: RoundRunner,
+    ) -> None:
+        self._cfg = cfg
+        self._bus = bus
+        self._fc = fc
+        self._clock = clock
+        self._log = log
+        self._counters = counters
+        self._book = book
+        self._reporter = reporter
+        self._watch = watch
+        self._rounds = rounds
         self.mission: SlotMission | None = None
         self.slot: int | None = None  # the slot taken up last (n_slots once the mission is over)
         self.reported: set[int] = set()
         self.missed: list[int] = []
-        self.work_s: dict[str, list[float]] = {}
-        self.probe_s: list[float] = []
+        self.history = SlotHistory()
         self._complete = False
-        if companion.cfg.mission is not None:
-            self._adopt(companion.cfg.mission, "file")
+        if cfg.mission is not None:  # adopted before the daemon starts
+            self._adopt(cfg.mission, "file")
 
-    # ------------------------------------------------------------------ the loop
-    def loop(self) -> None:
-        from companion.daemon import _Stop
-
-        c = self.c
-        while not c.stopping:
-            try:
-                item: Inbound | None = c.bus.inbox.get(timeout=self._wait_s())
-            except queue.Empty:
-                item = None
-            try:
-                c._tick()
-                if item is not None:
-                    self._handle(item)
-                self._on_clock()
-            except _Stop:
-                break
-            except Exception as exc:  # never let one sample kill the daemon
-                c.counters["rounds_failed"] += 1
-                c.last_error = f"internal: {type(exc).__name__}: {exc}"[:500]
-                c.log.error("internal_error", error=repr(exc))
-
-    def _wait_s(self) -> float:
+    # ------------------------------------------------------------------ the worker's hooks
+    def wait_s(self) -> float:
         """Sleep until the next slot boundary or deadline, at most 50 ms."""
         m = self.mission
         if m is None:
             return 0.05
-        now = self.c.clock.wall()
+        now = self._clock.wall()
         t = m.timing
         r = t.slot_at(now)
         events = [t.start_s(r + 1) - now]
@@ -216,54 +257,57 @@ class SlottedRunner:
         return min(0.05, max(0.001, min(ahead))) if ahead else 0.001
 
     # ------------------------------------------------------------------ inputs
-    def _handle(self, item: Inbound) -> None:
-        c = self.c
-        n = c.cfg.formation.n_drones
+    def handle(self, item: Inbound) -> None:
+        """One sample from the bus: the mission brief, or an observation of this drone."""
+        n = self._cfg.formation.n_drones
         if item.kind == "mission":
             try:
                 brief = decode(item.payload, MissionBrief)
             except ProtocolError as exc:
-                c._reject("malformed", str(exc), key=item.key, field=exc.field)
+                self._reporter.reject("malformed", str(exc), key=item.key, field=exc.field)
                 return
             if self.mission is not None:
-                c._reject("duplicate", "mission brief received again", key=item.key)
+                self._reporter.reject("duplicate", "mission brief received again", key=item.key)
                 return
             self._adopt(brief, "message")
         elif item.kind == "bearings":
             try:
                 obs = decode(item.payload, BearingObservation, n_drones=n)
             except ProtocolError as exc:
-                c._reject("malformed", str(exc), key=item.key, field=exc.field)
+                self._reporter.reject("malformed", str(exc), key=item.key, field=exc.field)
                 return
             self._on_observation(obs)
         else:
-            c._reject("foreign", f"{item.kind} sample in a silent mission", key=item.key)
+            self._reporter.reject(
+                "foreign", f"{item.kind} sample in a silent mission", key=item.key
+            )
 
     def _adopt(self, brief: MissionBrief, source: str) -> None:
-        c = self.c
-        cfg = c.cfg
+        cfg = self._cfg
         if brief.run != cfg.run:
-            c._reject("foreign", f"mission brief for run {brief.run!r}, not {cfg.run!r}")
+            self._reporter.reject(
+                "foreign", f"mission brief for run {brief.run!r}, not {cfg.run!r}"
+            )
             return
         try:
             mission = SlotMission.from_brief(brief)
             get_explore_mode(mission.explore)
         except (UnknownExploreMode, ValueError) as exc:
-            c._reject("malformed", f"mission brief: {exc}")
+            self._reporter.reject("malformed", f"mission brief: {exc}")
             return
         if mission.formation != cfg.formation:
-            c._reject(
+            self._reporter.reject(
                 "malformed",
                 f"mission formation {mission.formation} differs from this companion's "
                 f"{cfg.formation} (--formation-radius-m / --n-circle)",
             )
             return
         self.mission = mission
-        c.search = mission.search
-        c.counters["mission_slots"] = mission.n_slots
-        c.bus.stop_brief()
+        self._rounds.search = mission.search
+        self._counters["mission_slots"] = mission.n_slots
+        self._bus.stop_brief()
         t = mission.timing
-        c.log.info(
+        self._log.info(
             "mission",
             source=source,
             explore=mission.explore,
@@ -271,19 +315,20 @@ class SlottedRunner:
             t0_unix_s=t.t0_unix_s,
             slot_s=t.slot_s,
             guard_s=t.guard_s,
-            clock_offset_s=getattr(c.clock, "offset_s", 0.0),
+            clock_offset_s=getattr(self._clock, "offset_s", 0.0),
         )
-        if c._worker is not None:  # from a message (the file's mission is adopted before start)
-            c._publish(detail=f"mission of {mission.n_slots} slots received ({source})")
+        if source == "message":  # the file's mission is adopted before the daemon starts
+            self._reporter.publish(detail=f"mission of {mission.n_slots} slots received ({source})")
 
     def _on_observation(self, obs: BearingObservation) -> None:
-        c = self.c
         m = self.mission
         cur = self.slot
-        if obs.receiver != c.cfg.uav:
-            c._reject("foreign", f"observation for uav {obs.receiver}, not {c.cfg.uav}")
+        if obs.receiver != self._cfg.uav:
+            self._reporter.reject(
+                "foreign", f"observation for uav {obs.receiver}, not {self._cfg.uav}"
+            )
             return
-        early = c.book.early
+        early = self._book.early
         if (
             m is None
             or cur is None
@@ -294,25 +339,25 @@ class SlottedRunner:
         ):
             # before the mission, an older slot, one already acted on, one already kept: the
             # sensor repeats every observation during its slot
-            c.counters["observations_unused"] = c.counters.get("observations_unused", 0) + 1
+            self._counters["observations_unused"] = self._counters.get("observations_unused", 0) + 1
             return
-        v = c.book.on_observation(obs)
+        v = self._book.on_observation(obs)
         if v.counter == "early":  # its slot has not begun on this clock (it runs late): kept
-            c.counters["early"] += 1
-            c.log.debug("observation_early", round=obs.round, slot=cur)
+            self._counters["early"] += 1
+            self._log.debug("observation_early", round=obs.round, slot=cur)
             return
         if not v.accept:
-            c._reject(v.counter or "malformed", v.reason, round=obs.round, seq=obs.seq)
+            self._reporter.reject(v.counter or "malformed", v.reason, round=obs.round, seq=obs.seq)
             return
         self._act(obs)
 
     # ------------------------------------------------------------------ the clock
-    def _on_clock(self) -> None:
-        c = self.c
+    def on_clock(self) -> None:
+        """Follow the slot clock: take up a new slot, hold a slot whose deadline passed."""
         m = self.mission
         if m is None:
             return
-        now = c.clock.wall()
+        now = self._clock.wall()
         r = min(m.timing.slot_at(now), m.n_slots)
         if r < 0:
             return
@@ -323,8 +368,10 @@ class SlottedRunner:
                 gone.insert(0, cur)  # taken up, but passed (stalled) before its report
             if gone:
                 self.missed.extend(gone)
-                c.counters["slots_missed"] = c.counters.get("slots_missed", 0) + len(gone)
-                c.log.warning("slot_missed", slots=gone, now_slot=r, missed_total=len(self.missed))
+                self._counters["slots_missed"] = self._counters.get("slots_missed", 0) + len(gone)
+                self._log.warning(
+                    "slot_missed", slots=gone, now_slot=r, missed_total=len(self.missed)
+                )
             if r >= m.n_slots:
                 self.slot = r
                 self._mission_complete()
@@ -334,51 +381,64 @@ class SlottedRunner:
         if r in self.reported or r >= m.n_slots:
             return
         if now >= m.timing.deadline_s(r):
-            ann = c.book.current
+            ann = self._book.current
             assert ann is not None and ann.round == r
-            c.counters["rounds_late"] = c.counters.get("rounds_late", 0) + 1
-            why = "no observation" if c._ready else f"vehicle not ready ({c._ready_state[1]})"
-            c.log.warning("round_held_late", round=r, what=why, needed_s=None)
-            c._report_round(ann, "held_late", detail=f"slot {r}: {why} by its deadline")
+            self._counters["rounds_late"] = self._counters.get("rounds_late", 0) + 1
+            why = (
+                "no observation"
+                if self._watch.ready
+                else f"vehicle not ready ({self._watch.ready_state[1]})"
+            )
+            self._log.warning("round_held_late", round=r, what=why, needed_s=None)
+            self._reporter.report_round(ann, "held_late", detail=f"slot {r}: {why} by its deadline")
             self.reported.add(r)
 
     def _begin_slot(self, r: int) -> None:
-        c = self.c
         m = self.mission
         assert m is not None
         self.slot = r
         ann: RoundAnnouncement = m.announcement(r)
-        v = c.book.on_announcement(ann)
+        v = self._book.on_announcement(ann)
         if not v.accept:  # cannot happen: slots only go forward
-            c.log.error("slot_refused", round=r, reason=v.reason)
+            self._log.error("slot_refused", round=r, reason=v.reason)
             return
-        c._on_announcement(ann)  # role, status; an emitter reports "emitting" here
-        if c.status.round == r and c.status.is_round_report:
+        self._rounds.announce(ann)  # role, status; an emitter reports "emitting" here
+        if self._reporter.status.round == r and self._reporter.status.is_round_report:
             self.reported.add(r)
             return
-        early = c.book.take_early()
+        early = self._book.take_early()
         if early is not None:
             self._on_observation(early)
 
     def _act(self, obs: BearingObservation) -> None:
-        c = self.c
         m = self.mission
-        assert m is not None and c.book.current is not None
+        assert m is not None and self._book.current is not None
         r = obs.round
         t = m.timing
-        c._run_round(c.book.current, obs, SlotBudget(self, r, t.start_s(r), t.deadline_s(r)))
-        if c.status.round == r and c.status.is_round_report:
+        budget = SlotBudget(
+            self.history,
+            r,
+            t.start_s(r),
+            t.deadline_s(r),
+            clock=self._clock,
+            fc=self._fc,
+            move=self._cfg.move_model,
+            log=self._log,
+            counters=self._counters,
+            current_xy=lambda: self._watch.current_local_xy,
+        )
+        self._rounds.run(self._book.current, obs, budget)
+        if self._reporter.status.round == r and self._reporter.status.is_round_report:
             self.reported.add(r)
 
     def _mission_complete(self) -> None:
         if self._complete:
             return
         self._complete = True
-        c = self.c
-        c.log.info(
+        self._log.info(
             "mission_complete",
             slots_missed=self.missed,
             reported=len(self.reported),
-            counters=c._all_counters(),
+            counters=self._reporter.all_counters(),
         )
-        c._publish(detail=f"mission complete; slots missed: {self.missed or 'none'}")
+        self._reporter.publish(detail=f"mission complete; slots missed: {self.missed or 'none'}")

@@ -1,175 +1,191 @@
-"""Watching the vehicle: when it takes targets (armed in its offboard mode, airborne, at the
-hold altitude), when it stops (a pilot's mode change, RTL/LAND, disarm, link loss) and the
-mission altitude an announcement gives (a mixin of :class:`companion.daemon.Companion`)."""
+"""Watching the vehicle (:class:`VehicleWatch`): when it takes targets (armed in its offboard
+mode, airborne, at the hold altitude), when it stops (a pilot's mode change, RTL/LAND, disarm,
+link loss), the point it holds and the mission altitude an announcement gives."""
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from companion.fc import Readiness
+from companion.round_logic import local_xy_of_ned
 
 if TYPE_CHECKING:
     from companion.clock import Clock
-    from companion.daemon_config import CompanionConfig
     from companion.fc import FlightController
     from companion.logs import JsonLogger
-    from protocol.messages import CompanionStatus, RoundAnnouncement
+    from companion.status_report import StatusReporter
+    from protocol.messages import RoundAnnouncement
 
 
 class VehicleWatch:
-    """The daemon's view of its vehicle's readiness (state: :class:`companion.daemon.Companion`)."""
+    """The companion's view of its vehicle through ``fc``: whether it is ready for targets
+    (:attr:`ready`, else :attr:`ready_state` says why), the hold altitude (:attr:`down_m`) and
+    the current point (:attr:`current_local_xy`: where the vehicle was found ready, then each
+    target sent). Every change is logged and published through ``reporter``, and a status goes
+    out at least every ``status_period_s``."""
 
-    cfg: CompanionConfig
-    log: JsonLogger
-    clock: Clock
-    fc: FlightController
-    counters: dict[str, int]
-    last_error: str | None
-    current_local_xy: tuple[float, float] | None
-    _status: CompanionStatus
-    _last_status_s: float
-    _ready: bool
-    _left_guided: bool
-    _ready_state: tuple[str, str]
-    _ready_mode: str | None
-    _left_note: str | None
-    _sent_count: int
-    _last_sent_s: float | None
-    _announced_altitude: float | None
-
-    def _publish(self, **changes: Any) -> None:  # StatusReporter's
-        raise NotImplementedError
+    def __init__(
+        self,
+        fc: FlightController,
+        clock: Clock,
+        log: JsonLogger,
+        counters: dict[str, int],
+        reporter: StatusReporter,
+        status_period_s: float,
+    ) -> None:
+        self._fc = fc
+        self._clock = clock
+        self._log = log
+        self._counters = counters
+        self._reporter = reporter
+        self._status_period_s = status_period_s
+        self.ready = False
+        self.ready_state = ("waiting_vehicle", "starting")  # (state, why) while not ready
+        self.current_local_xy: tuple[float, float] | None = None
+        self._left_guided = False  # seen disarmed / not GUIDED since the vehicle was last ready
+        self._ready_mode: str | None = None  # the vehicle's mode when it was last ready
+        self._left_note: str | None = None  # why the vehicle left the offboard mode, if it did
+        self._sent_count = 0
+        self._last_sent_s: float | None = None  # when the link last sent a setpoint
+        self._announced_altitude: float | None = None
 
     @property
-    def down_m(self) -> float | None:  # StatusReporter's
-        raise NotImplementedError
+    def down_m(self) -> float | None:
+        """The NED down of the hold altitude (None while it is not known)."""
+        alt = self._fc.hold_altitude_m()
+        return None if alt is None else -alt
 
-    def _tick(self) -> None:
-        now = self.clock.monotonic()
-        sent = int(self.fc.link.counters.get("sent_setpoints", 0))
+    def moved_to(self, sent_ned: tuple[float, float, float]) -> None:
+        """A target was sent: it is the current point now."""
+        self.current_local_xy = local_xy_of_ned(sent_ned)
+
+    def tick(self) -> None:
+        """Follow the vehicle (every worker iteration, before any sample is handled)."""
+        now = self._clock.monotonic()
+        sent = int(self._fc.link.counters.get("sent_setpoints", 0))
         if sent != self._sent_count:
             self._sent_count, self._last_sent_s = sent, now
-        rerequest = self.fc.watch_streams()
+        rerequest = self._fc.watch_streams()
         if rerequest is not None:
-            self.log.warning(
+            self._log.warning(
                 "stream_rerequested",
                 reason=rerequest,
-                rerequests=self.fc.counters_extra["stream_rerequests"],
+                rerequests=self._fc.counters_extra["stream_rerequests"],
             )
-        r = self.fc.readiness()
-        if r.ready and not self._ready:
+        r = self._fc.readiness()
+        if r.ready and not self.ready:
             self._on_ready(r)
-        elif not r.ready and self._ready:
+        elif not r.ready and self.ready:
             self._on_not_ready(r, now)
         if not r.ready and r.state in ("waiting_guided", "failsafe"):
             self._left_guided = True  # mode or arming changed: the current point is void
-        if not r.ready and r.state != "failsafe" and self.fc.pre_offboard():
-            self.log.info("pre_offboard_setpoint", target_ned=self.fc.current_target)
+        if not r.ready and r.state != "failsafe" and self._fc.pre_offboard():
+            self._log.info("pre_offboard_setpoint", target_ned=self._fc.current_target)
         why = r.why
         if not r.ready and r.state == "waiting_guided" and self._left_note:
             why = f"{self._left_note}; {r.why}"[:500]
         key = (r.state, why)
-        if key != self._ready_state:
-            self._ready_state = key
+        if key != self.ready_state:
+            self.ready_state = key
             state = r.state
             if r.ready:
                 state = (
                     "idle"
-                    if self._status.state
+                    if self._reporter.status.state
                     in ("waiting_vehicle", "waiting_guided", "failsafe", "starting")
-                    else self._status.state
+                    else self._reporter.status.state
                 )
-            self.log.info(
+            self._log.info(
                 "vehicle",
                 state=r.state,
                 why=why,
                 mode=getattr(r.vehicle, "mode", None),
                 armed=getattr(r.vehicle, "armed", None),
-                hold_altitude_m=self.fc.hold_altitude_m(),
-                altitude_source=self.fc.altitude.source,
+                hold_altitude_m=self._fc.hold_altitude_m(),
+                altitude_source=self._fc.altitude.source,
             )
-            self._publish(state=state, detail=why)
-        elif self.clock.monotonic() - self._last_status_s >= self.cfg.status_period_s:
-            self._publish()
+            self._reporter.publish(state=state, detail=why)
+        elif self._clock.monotonic() - self._reporter.last_status_s >= self._status_period_s:
+            self._reporter.publish()
 
     def _on_not_ready(self, r: Readiness, now: float) -> None:
         """The vehicle stopped taking targets: stop sending, keep the companion's state, and
         say why (a pilot's mode change, RTL/LAND, disarm, link loss, landed)."""
-        self._ready = False
+        self.ready = False
         self._left_guided = False
-        self.fc.link.stop_target_stream()
+        self._fc.link.stop_target_stream()
         to_mode = getattr(r.vehicle, "mode", None)
         from_mode = self._ready_mode
         age = None if self._last_sent_s is None else round(now - self._last_sent_s, 3)
         if r.state == "failsafe":
-            self.counters["failsafes"] += 1
-            self.last_error = f"failsafe: {r.why}"[:500]
-            self.log.warning("vehicle_failsafe", mode=to_mode, from_mode=from_mode, why=r.why)
+            self._counters["failsafes"] += 1
+            self._reporter.error(f"failsafe: {r.why}")
+            self._log.warning("vehicle_failsafe", mode=to_mode, from_mode=from_mode, why=r.why)
         elif r.state == "waiting_guided" and to_mode != from_mode:
-            self.counters["mode_handovers"] += 1
+            self._counters["mode_handovers"] += 1
             self._left_note = (
                 f"vehicle left {from_mode} for {to_mode} (a pilot's or ground station's mode "
                 "change, or the autopilot's failsafe): targets stopped"
             )
-            self.log.warning(
+            self._log.warning(
                 "vehicle_left_offboard",
                 from_mode=from_mode,
                 to_mode=to_mode,
                 last_setpoint_sent_s_ago=age,
-                stream_rate_hz=self.fc.stream_rate_hz,
+                stream_rate_hz=self._fc.stream_rate_hz,
             )
         else:
-            self.log.warning("vehicle_not_ready", state=r.state, why=r.why)
+            self._log.warning("vehicle_not_ready", state=r.state, why=r.why)
 
     def _on_ready(self, r: Readiness) -> None:
         """Armed in the offboard mode (again), airborne, with a hold altitude: the current point
         is where the vehicle is now (a pilot may have moved it: no jump back), kept exactly when
         it has not moved; the altitude is the rule's (``AltitudeRule``)."""
-        pos = self.fc.position_local()
+        pos = self._fc.position_local()
         if pos is None:
             return
-        self._ready = True
+        self.ready = True
         self._ready_mode = getattr(r.vehicle, "mode", None)
         self._left_note = None
-        rate = self.fc.stream_rate_hz
-        if self.fc.current_target is not None and not self._left_guided:
+        rate = self._fc.stream_rate_hz
+        if self._fc.current_target is not None and not self._left_guided:
             # Only the link was lost (a cut, a reconnect): the vehicle stayed armed in GUIDED,
             # holding the last target; keep it as the current point and stream it again.
-            self.fc.link.start_target_stream(rate)
-            self.log.info("vehicle_ready", resumed_target_ned=self.fc.current_target)
+            self._fc.link.start_target_stream(rate)
+            self._log.info("vehicle_ready", resumed_target_ned=self._fc.current_target)
             return
-        ap = self.fc.autopilot
+        ap = self._fc.autopilot
         if ap is None or not ap.streams_before_offboard:
-            self.fc.link.clear_target()  # else the pre-offboard setpoint keeps streaming
+            self._fc.link.clear_target()  # else the pre-offboard setpoint keeps streaming
         prev = self.current_local_xy
         moved = None if prev is None else math.hypot(pos[0][0] - prev[0], pos[0][1] - prev[1])
         if prev is None or moved is None or moved > 1e-3:
             self.current_local_xy = pos[0]
-        self.fc.link.start_target_stream(rate)
-        self.log.info(
+        self._fc.link.start_target_stream(rate)
+        self._log.info(
             "vehicle_ready",
             current_local_xy=self.current_local_xy,
             moved_m=moved,
             mode=self._ready_mode,
             down_m=self.down_m,
-            altitude_source=self.fc.altitude.source,
+            altitude_source=self._fc.altitude.source,
         )
 
-    def _note_altitude(self, ann: RoundAnnouncement) -> None:
+    def note_altitude(self, ann: RoundAnnouncement) -> None:
         """Take the announcement's mission altitude (once per value; logged)."""
         if ann.altitude_m is None or ann.altitude_m == self._announced_altitude:
             return
         self._announced_altitude = ann.altitude_m
-        why = self.fc.announce_altitude(ann.altitude_m)
+        why = self._fc.announce_altitude(ann.altitude_m)
         if why is not None:
-            self.last_error = why[:500]
-            self.log.error("altitude_refused", round=ann.round, altitude_m=ann.altitude_m, why=why)
+            self._reporter.error(why)
+            self._log.error("altitude_refused", round=ann.round, altitude_m=ann.altitude_m, why=why)
         else:
-            self.log.info(
+            self._log.info(
                 "altitude_announced",
                 round=ann.round,
                 altitude_m=ann.altitude_m,
-                hold_altitude_m=self.fc.hold_altitude_m(),
-                altitude_source=self.fc.altitude.source,
+                hold_altitude_m=self._fc.hold_altitude_m(),
+                altitude_source=self._fc.altitude.source,
             )
