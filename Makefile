@@ -1,18 +1,30 @@
 # Two commands do all the set-up on a fresh machine: `make demo` and `make test`.
+# The venv is installed from requirements.lock (exact versions with hashes, Python 3.11), then
+# this tree without its dependencies; `make lock` refreshes the lock on purpose (pip-tools, in a
+# tool venv of its own: installing never needs it).
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+LOCK := requirements.lock
+LOCK_VENV := .venv-lock
 
-.PHONY: demo test lint format bench clean venv
+.PHONY: demo test lint format bench clean venv lock
 
 venv: $(STAMP)
 
-$(STAMP): pyproject.toml
+$(STAMP): $(LOCK) pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test]'
+	$(PY) -m pip install --quiet -r $(LOCK)
+	$(PY) -m pip install --quiet --no-deps -e .
 	touch $(STAMP)
+
+lock:
+	test -x $(LOCK_VENV)/bin/pip-compile || \
+		{ $(PYTHON) -m venv $(LOCK_VENV) && $(LOCK_VENV)/bin/pip install --quiet pip-tools; }
+	$(LOCK_VENV)/bin/pip-compile --quiet --upgrade --extra test --generate-hashes \
+		--no-emit-index-url --no-emit-find-links --strip-extras -o $(LOCK) pyproject.toml
 
 demo: $(STAMP)
 	$(PY) -m simhost.demo
@@ -23,6 +35,7 @@ test: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/ruff check .
+	$(VENV)/bin/lint-imports
 
 format: $(STAMP)
 	$(VENV)/bin/ruff format .
@@ -33,4 +46,4 @@ bench: $(STAMP)
 	$(PY) benchmarks/companion_latency.py
 
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache out
+	rm -rf $(VENV) $(LOCK_VENV) build *.egg-info .pytest_cache out
