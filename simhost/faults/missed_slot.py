@@ -10,36 +10,19 @@ and continued once the slot has ended. It must not act on anything of the slot i
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import Any, ClassVar
 
-from simhost.evidence import CONVERGED_M, silent_checks
-from simhost.faults.base import (
-    Evidence,
-    Fault,
-    FaultContext,
-    FaultSpecError,
-    MissionSettings,
-    RowKind,
-)
-from simhost.faults.spec import check_drone_round, parse_at
-
-if TYPE_CHECKING:
-    from simhost.evidence import CaseRun
+from simhost.faults.base import FaultContext, RowKind
+from simhost.faults.slot_companion import SlotCompanionFault
 
 
 @dataclass
-class MissedSlot(Fault):
-    uav: int
-    round: int
-
+class MissedSlot(SlotCompanionFault):
     option: ClassVar[str] = "--miss-slot"
-    metavar: ClassVar[str] = "K@SLOT"
     help: ClassVar[str] = (
         "silent missions: companion K stalls (SIGSTOP) through slot SLOT, then goes on"
     )
-    repeatable: ClassVar[bool] = True
     plan_key: ClassVar[str] = "missed_slots"
-    timings: ClassVar[frozenset[str]] = frozenset({"slotted"})
     rows: ClassVar[dict[str, RowKind]] = {
         "missed_slot": RowKind(
             "silent mission: a companion stalled through one slot (SIGSTOP)",
@@ -47,18 +30,6 @@ class MissedSlot(Fault):
             timing="slotted",
         ),
     }
-
-    @classmethod
-    def parse(cls, text: Any) -> MissedSlot:
-        k, r, opt = parse_at(cls.option, str(text))
-        if opt is not None:
-            raise FaultSpecError(f"{cls.option}: expected K@SLOT, got {text!r}")
-        return cls(k, r)
-
-    def check(self, n_drones: int, n_rounds: int, cfg: MissionSettings) -> None:
-        check_drone_round(self, n_drones, n_rounds)
-        if not cfg.companions.spawn:
-            raise FaultSpecError(f"{self.option} needs companions started by the mission")
 
     def __post_init__(self) -> None:
         self._ctx: FaultContext | None = None
@@ -90,21 +61,12 @@ class MissedSlot(Fault):
             self._resume(self._ctx)
 
     @classmethod
-    def evaluate(cls, row: str, run: CaseRun, checks: dict[str, bool]) -> Evidence:
-        rep = run.rep
-        plan = rep.get("faults", {}).get("plan", {}).get(cls.plan_key, [])
-        missed = rep.get("summary", {}).get("slots_missed", {})
-        lines = []
-        for f in plan:
-            k, r = int(f["uav"]), int(f["round"])
-            gone = missed.get(str(k), [])
-            checks[f"the report names slot {r} missed by FY{k:02d}"] = r in gone
-            checks[f"FY{k:02d} missed no slot but {r} (and at most the next)"] = set(gone) <= {
-                r,
-                r + 1,
-            }
-            lines.append(f"FY{k:02d} stalled through slot {r}; slots missed {gone}")
-        final = rep.get("summary", {}).get("final_max_error_m")
-        checks["the mission converged"] = final is not None and final <= CONVERGED_M
-        half = silent_checks(rep, checks)
-        return Evidence("; ".join(lines) + f"; final max error {final:.2e} m", len(plan), half)
+    def slot_checks(
+        cls, k: int, r: int, gone: list[int], rep: dict[str, Any], checks: dict[str, bool]
+    ) -> str:
+        checks[f"the report names slot {r} missed by FY{k:02d}"] = r in gone
+        checks[f"FY{k:02d} missed no slot but {r} (and at most the next)"] = set(gone) <= {
+            r,
+            r + 1,
+        }
+        return f"FY{k:02d} stalled through slot {r}; slots missed {gone}"
