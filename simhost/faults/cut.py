@@ -9,46 +9,28 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 from simhost.evidence import live_equals_plan
 from simhost.faults.base import (
     Evidence,
-    Fault,
     FaultContext,
-    FaultSpecError,
-    MissionSettings,
     RowKind,
 )
-from simhost.faults.spec import check_drone_round, parse_at
+from simhost.faults.spec import DroneRoundFault
 
 if TYPE_CHECKING:
     from simhost.evidence import CaseRun
 
 
 @dataclass
-class CutMavlink(Fault):
-    uav: int
-    round: int
-
+class CutMavlink(DroneRoundFault):
     option: ClassVar[str] = "--cut-mavlink"
-    metavar: ClassVar[str] = "K@ROUND"
     help: ClassVar[str] = "close vehicle K's MAVLink connections before round ROUND"
-    repeatable: ClassVar[bool] = True
     plan_key: ClassVar[str] = "cuts"
     rows: ClassVar[dict[str, RowKind]] = {
         "mavlink_cut": RowKind("flight-controller link cut (all TCP connections closed)"),
     }
-
-    @classmethod
-    def parse(cls, text: Any) -> CutMavlink:
-        k, r, opt = parse_at(cls.option, str(text))
-        if opt is not None:
-            raise FaultSpecError(f"{cls.option}: expected K@ROUND, got {text!r}")
-        return cls(k, r)
-
-    def check(self, n_drones: int, n_rounds: int, cfg: MissionSettings) -> None:
-        check_drone_round(self, n_drones, n_rounds)
 
     def before_round(self, r: int, ctx: FaultContext) -> None:
         if r != self.round:

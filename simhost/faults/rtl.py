@@ -12,20 +12,17 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 from protocol import mavlink as mav
 from protocol.ids import sysid_of
 from simhost.evidence import tlog_companion_setpoints
 from simhost.faults.base import (
     Evidence,
-    Fault,
     FaultContext,
-    FaultSpecError,
-    MissionSettings,
     RowKind,
 )
-from simhost.faults.spec import check_drone_round, parse_at
+from simhost.faults.spec import DroneRoundFault
 from simhost.faults.vehicle_ops import command_mode, wait_companion
 
 if TYPE_CHECKING:
@@ -35,14 +32,9 @@ STOP_SLACK_S = 0.25  # a setpoint already on its way when the companion saw the 
 
 
 @dataclass
-class RtlMidMission(Fault):
-    uav: int
-    round: int
-
+class RtlMidMission(DroneRoundFault):
     option: ClassVar[str] = "--rtl"
-    metavar: ClassVar[str] = "K@ROUND"
     help: ClassVar[str] = "send vehicle K home (RTL / AUTO.RTL) before round ROUND"
-    repeatable: ClassVar[bool] = True
     plan_key: ClassVar[str] = "rtl"
     rows: ClassVar[dict[str, RowKind]] = {
         "rtl": RowKind(
@@ -50,16 +42,6 @@ class RtlMidMission(Fault):
             final_as_undisturbed=False,
         ),
     }
-
-    @classmethod
-    def parse(cls, text: Any) -> RtlMidMission:
-        k, r, opt = parse_at(cls.option, str(text))
-        if opt is not None:
-            raise FaultSpecError(f"{cls.option}: expected K@ROUND, got {text!r}")
-        return cls(k, r)
-
-    def check(self, n_drones: int, n_rounds: int, cfg: MissionSettings) -> None:
-        check_drone_round(self, n_drones, n_rounds)
 
     def altitude_exempt(self) -> dict[int, int]:
         return {self.uav: self.round}

@@ -6,37 +6,26 @@ companion's missed slots (``summary.slots_missed``) as its fault says they must 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, ClassVar, Self
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from simhost.evidence import CONVERGED_M, silent_checks
-from simhost.faults.base import Evidence, Fault, FaultSpecError, MissionSettings
-from simhost.faults.spec import check_drone_round, parse_at
+from simhost.faults.base import Evidence, FaultSpecError, MissionSettings
+from simhost.faults.spec import DroneRoundFault
 
 if TYPE_CHECKING:
     from simhost.evidence import CaseRun
 
 
 @dataclass
-class SlotCompanionFault(Fault):
+class SlotCompanionFault(DroneRoundFault):
     """A fault on companion ``uav`` at slot ``round`` of a silent mission. A subclass says what
     the fault does and, in :meth:`slot_checks`, what the report must show of its slots."""
 
-    uav: int
-    round: int
-
     metavar: ClassVar[str] = "K@SLOT"
-    repeatable: ClassVar[bool] = True
     timings: ClassVar[frozenset[str]] = frozenset({"slotted"})
 
-    @classmethod
-    def parse(cls, text: Any) -> Self:
-        k, r, opt = parse_at(cls.option, str(text))
-        if opt is not None:
-            raise FaultSpecError(f"{cls.option}: expected K@SLOT, got {text!r}")
-        return cls(k, r)
-
     def check(self, n_drones: int, n_rounds: int, cfg: MissionSettings) -> None:
-        check_drone_round(self, n_drones, n_rounds)
+        super().check(n_drones, n_rounds, cfg)
         if not cfg.companions.spawn:
             raise FaultSpecError(f"{self.option} needs companions started by the mission")
 

@@ -1,11 +1,13 @@
-"""Parsing and range checks shared by the fault options (``K@ROUND[:WORD]``)."""
+"""Parsing and range checks shared by the fault options (``K@ROUND[:WORD]``), and
+:class:`DroneRoundFault`, the base of the faults given as ``K@ROUND``."""
 
 from __future__ import annotations
 
 import re
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, ClassVar, Self
 
-from simhost.faults.base import FaultSpecError
+from simhost.faults.base import Fault, FaultSpecError, MissionSettings
 
 _AT = re.compile(r"^(\d+)@(\d+)(?::(\w+))?$")
 
@@ -24,3 +26,25 @@ def check_drone_round(fault: Any, n_drones: int | None, n_rounds: int) -> None:
         raise FaultSpecError(f"{fault}: drone {fault.uav} outside 0..{n_drones - 1}")
     if not 0 <= fault.round < n_rounds:
         raise FaultSpecError(f"{fault}: round {fault.round} outside 0..{n_rounds - 1}")
+
+
+@dataclass
+class DroneRoundFault(Fault):
+    """A fault on drone ``uav`` at round (or slot) ``round``, given as ``K@ROUND`` (the
+    :attr:`metavar` names it in errors): the parse and the check every such fault shares."""
+
+    uav: int
+    round: int
+
+    metavar: ClassVar[str] = "K@ROUND"
+    repeatable: ClassVar[bool] = True
+
+    @classmethod
+    def parse(cls, text: Any) -> Self:
+        k, r, opt = parse_at(cls.option, str(text))
+        if opt is not None:
+            raise FaultSpecError(f"{cls.option}: expected {cls.metavar}, got {text!r}")
+        return cls(k, r)
+
+    def check(self, n_drones: int, n_rounds: int, cfg: MissionSettings) -> None:
+        check_drone_round(self, n_drones, n_rounds)
