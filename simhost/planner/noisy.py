@@ -45,7 +45,7 @@ from companion.estimation import (
     initial_estimate_at_desired,
     initial_network_state,
 )
-from companion.estimation.receiver import NoiseModel, receiver_round
+from companion.estimation.receiver import NoiseModel, ReceiverStep, receiver_round
 from companion.peje import float32_quantize
 from companion.round_logic import DEFAULT_MAX_OFFSET_M
 from protocol.geometry import PAPER_FORMATION, Formation
@@ -252,6 +252,78 @@ def _beliefs(
     return out
 
 
+def mission_inputs(
+    cfg: NoisyMissionConfig, start_xy: ArrayLike, schedule: Sequence[Sequence[int]], seed: int
+) -> tuple[FloatArray, tuple[tuple[int, ...], ...], SensorModel]:
+    """What both noisy simulations start from: the checked start positions (N, 2), the schedule
+    as sorted emitter tuples and the seeded sensor."""
+    n = cfg.formation.n_drones
+    start = np.asarray(start_xy, dtype=float)
+    if start.shape != (n, 2) or not np.all(np.isfinite(start)):
+        raise ValueError(f"start_xy must be finite with shape {(n, 2)}, got {start.shape}")
+    rounds = tuple(tuple(sorted({int(j) for j in em})) for em in schedule)
+    model = SensorModel(
+        noise_std_rad=cfg.noise_std_rad,
+        miss_probability=cfg.miss_probability,
+        random_heading=cfg.heading_drift_rad is None,
+        seed=seed,
+    )
+    return start, rounds, model
+
+
+class MissionRecord:
+    """What both noisy simulations (this one and
+    :func:`simhost.planner.noisy_identify.simulate_identifying_mission`) record of a mission
+    of ``n_rounds`` rounds of ``n`` drones, and how a receiver's step enters it
+    (:meth:`take`)."""
+
+    def __init__(self, n_rounds: int, n: int) -> None:
+        self.positions = np.zeros((n_rounds + 1, n, 2))
+        self.est_xy = np.full((n_rounds, n, 2), np.nan)
+        self.est_cov = np.full((n_rounds, n, 2, 2), np.nan)
+        self.moved = np.zeros((n_rounds, n), dtype=bool)
+        self.status: list[tuple[str, ...]] = []
+        self.dropped: list[tuple[int, int, int]] = []
+
+    def take(
+        self,
+        step: ReceiverStep,
+        r: int,
+        k: int,
+        row: list[str],
+        target: FloatArray,
+        cfg: NoisyMissionConfig,
+    ) -> OriginEstimate:
+        """Receiver ``k``'s step of round ``r``: its status into ``row``, its estimate and
+        covariance, and its move into ``target`` when the control law moves it within the gate
+        (through float32, as the transport carries it); its new origin estimate."""
+        res, dec = step.result, step.decision
+        row[k] = res.status
+        self.dropped.extend((r, k, j) for j in res.dropped_emitters)
+        self.est_xy[r, k] = step.estimate_xy
+        self.est_cov[r, k] = step.cov_m2
+        t = float32_quantize(dec.target_local_xy) if cfg.float32_transport else dec.target_local_xy
+        if dec.moved and math.hypot(t[0], t[1]) <= cfg.max_offset_m:
+            target[k] = t
+            self.moved[r, k] = True
+        return res.estimate
+
+    def mission(
+        self, rounds: tuple[tuple[int, ...], ...], cfg: NoisyMissionConfig, seed: int
+    ) -> NoisyMission:
+        return NoisyMission(
+            schedule=rounds,
+            positions_xy=self.positions,
+            estimate_xy=self.est_xy,
+            estimate_cov_m2=self.est_cov,
+            status=tuple(self.status),
+            moved=self.moved,
+            dropped=tuple(self.dropped),
+            config=cfg,
+            seed=seed,
+        )
+
+
 def simulate_noisy_mission(
     start_xy: ArrayLike,
     schedule: Sequence[Sequence[int]],
@@ -262,27 +334,13 @@ def simulate_noisy_mission(
     cfg = config
     f = cfg.formation
     n = f.n_drones
-    start = np.asarray(start_xy, dtype=float)
-    if start.shape != (n, 2) or not np.all(np.isfinite(start)):
-        raise ValueError(f"start_xy must be finite with shape {(n, 2)}, got {start.shape}")
-    rounds = tuple(tuple(sorted({int(j) for j in em})) for em in schedule)
+    start, rounds, model = mission_inputs(cfg, start_xy, schedule, seed)
     est_cfg = cfg.estimator_config()
-    model = SensorModel(
-        noise_std_rad=cfg.noise_std_rad,
-        miss_probability=cfg.miss_probability,
-        random_heading=cfg.heading_drift_rad is None,
-        seed=seed,
-    )
     net_state = initial_network_state(cfg.network_model())
     estimates = [initial_estimate_at_desired(f, k, (0.0, 0.0), cfg.start_std_m) for k in range(n)]
     target = np.zeros((n, 2))
     n_r = len(rounds)
-    positions = np.zeros((n_r + 1, n, 2))
-    est_xy = np.full((n_r, n, 2), np.nan)
-    est_cov = np.full((n_r, n, 2, 2), np.nan)
-    moved = np.zeros((n_r, n), dtype=bool)
-    status: list[tuple[str, ...]] = []
-    dropped: list[tuple[int, int, int]] = []
+    rec = MissionRecord(n_r, n)
 
     def hover(r: int) -> FloatArray:
         return hover_offsets(seed, r, n, cfg.hover_std_m)
@@ -293,7 +351,7 @@ def simulate_noisy_mission(
     for r, emitters in enumerate(rounds):
         local = target + hover(r)  # what LOCAL_POSITION_NED reports
         pos = start + local - odometry(r)  # where it really is
-        positions[r] = pos
+        rec.positions[r] = pos
         tracks = model.tracks(r, emitters)
         row = [""] * n
         receivers = [k for k in f.non_reference_ids if k not in emitters]
@@ -324,32 +382,9 @@ def simulate_noisy_mission(
                 beliefs_of=None if cfg.beliefs == "network" else beliefs_of,
                 joint=cfg.beliefs in ("network", "broadcast"),
             )
-            res, dec = step.result, step.decision
-            row[k] = res.status
-            dropped.extend((r, k, j) for j in res.dropped_emitters)
-            new_estimates[k] = res.estimate
-            est_xy[r, k] = step.estimate_xy
-            est_cov[r, k] = step.cov_m2
-            t = (
-                float32_quantize(dec.target_local_xy)
-                if cfg.float32_transport
-                else dec.target_local_xy
-            )
-            if dec.moved and math.hypot(t[0], t[1]) <= cfg.max_offset_m:
-                target[k] = t
-                moved[r, k] = True
+            new_estimates[k] = rec.take(step, r, k, row, target, cfg)
         estimates = new_estimates
-        status.append(tuple(row))
+        rec.status.append(tuple(row))
         net_state = advance_network(net_state, emitters, r)
-    positions[n_r] = start + target + hover(n_r) - odometry(n_r)
-    return NoisyMission(
-        schedule=rounds,
-        positions_xy=positions,
-        estimate_xy=est_xy,
-        estimate_cov_m2=est_cov,
-        status=tuple(status),
-        moved=moved,
-        dropped=tuple(dropped),
-        config=cfg,
-        seed=seed,
-    )
+    rec.positions[n_r] = start + target + hover(n_r) - odometry(n_r)
+    return rec.mission(rounds, cfg, seed)

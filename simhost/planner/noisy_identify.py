@@ -22,7 +22,6 @@ receiver-round, its estimate NaN) and the identification counts.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -42,11 +41,15 @@ from companion.estimation.labelling import (
 )
 from companion.estimation.receiver import receiver_round
 from companion.localization import DEFAULT_DEVIATION_M
-from companion.peje import float32_quantize
 from companion.perceive import Ambiguous, identify_tracks
 from simhost.hover import hover_offsets, odometry_offsets
-from simhost.planner.noisy import NoisyMission, NoisyMissionConfig
-from simhost.sensor import SensorModel, observe_snapshots
+from simhost.planner.noisy import (
+    MissionRecord,
+    NoisyMission,
+    NoisyMissionConfig,
+    mission_inputs,
+)
+from simhost.sensor import observe_snapshots
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,32 +86,18 @@ def simulate_identifying_mission(
     f = cfg.formation
     n = f.n_drones
     refs = tuple(f.references)
-    start = np.asarray(start_xy, dtype=float)
-    if start.shape != (n, 2) or not np.all(np.isfinite(start)):
-        raise ValueError(f"start_xy must be finite with shape {(n, 2)}, got {start.shape}")
-    rounds = tuple(tuple(sorted({int(j) for j in em})) for em in schedule)
+    start, rounds, model = mission_inputs(cfg, start_xy, schedule, seed)
     est_cfg = cfg.estimator_config()
-    model = SensorModel(
-        noise_std_rad=cfg.noise_std_rad,
-        miss_probability=cfg.miss_probability,
-        random_heading=cfg.heading_drift_rad is None,
-        seed=seed,
-    )
     nets = [initial_network_state(cfg.network_model())] * n
     estimates = [initial_estimate_at_desired(f, k, (0.0, 0.0), cfg.start_std_m) for k in range(n)]
     target = np.zeros((n, 2))
     n_r = len(rounds)
-    positions = np.zeros((n_r + 1, n, 2))
-    est_xy = np.full((n_r, n, 2), np.nan)
-    est_cov = np.full((n_r, n, 2, 2), np.nan)
-    moved = np.zeros((n_r, n), dtype=bool)
-    status: list[tuple[str, ...]] = []
-    dropped: list[tuple[int, int, int]] = []
+    rec = MissionRecord(n_r, n)
     right = wrong = ambiguous = resolved = partials = 0
     for r, emitters in enumerate(rounds):
         local = target + hover_offsets(seed, r, n, cfg.hover_std_m)
         pos = start + local - odometry_offsets(seed, r, n, cfg.odometry_drift_m)
-        positions[r] = pos
+        rec.positions[r] = pos
         tracks = model.tracks(r, emitters)
         hidden = [j for j in emitters if j not in refs]
         row = [""] * n
@@ -171,38 +160,15 @@ def simulate_identifying_mission(
             step = receiver_round(
                 estimates[k], shots, nets[k], k, f, target[k], local[k], r, est_cfg, cfg.control
             )
-            res, dec = step.result, step.decision
-            row[k] = res.status
-            dropped.extend((r, k, j) for j in res.dropped_emitters)
-            new_estimates[k] = res.estimate
-            est_xy[r, k] = step.estimate_xy
-            est_cov[r, k] = step.cov_m2
-            t = (
-                float32_quantize(dec.target_local_xy)
-                if cfg.float32_transport
-                else dec.target_local_xy
-            )
-            if dec.moved and math.hypot(t[0], t[1]) <= cfg.max_offset_m:
-                target[k] = t
-                moved[r, k] = True
+            new_estimates[k] = rec.take(step, r, k, row, target, cfg)
         estimates = new_estimates
-        status.append(tuple(row))
+        rec.status.append(tuple(row))
         nets = [advance_network(nets[k], noted[k], r, fusers[k]) for k in range(n)]
-    positions[n_r] = (
+    rec.positions[n_r] = (
         start
         + target
         + hover_offsets(seed, n_r, n, cfg.hover_std_m)
         - odometry_offsets(seed, n_r, n, cfg.odometry_drift_m)
     )
-    mission = NoisyMission(
-        schedule=rounds,
-        positions_xy=positions,
-        estimate_xy=est_xy,
-        estimate_cov_m2=est_cov,
-        status=tuple(status),
-        moved=moved,
-        dropped=tuple(dropped),
-        config=cfg,
-        seed=seed,
-    )
+    mission = rec.mission(rounds, cfg, seed)
     return IdentifyingMission(mission, right, wrong, ambiguous, resolved, partials)
