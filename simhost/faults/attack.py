@@ -28,18 +28,12 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 from protocol.ids import COMPANION_COMPID, sysid_of
 from simhost.evidence import live_equals_plan
-from simhost.faults.base import (
-    Evidence,
-    Fault,
-    FaultContext,
-    FaultSpecError,
-    MissionSettings,
-    RowKind,
-)
+from simhost.faults.base import Evidence, Fault, FaultContext, FaultSpecError, RowKind
 from simhost.faults.spec import check_drone_round, parse_at
 
 if TYPE_CHECKING:
     from simhost.evidence import CaseRun
+    from simhost.faults.base import MissionSettings
 
 KINDS = ("malformed", "forged")
 

@@ -13,18 +13,12 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from simhost.evidence import FLOAT32_M, at_most_one_action, receiver_in
-from simhost.faults.base import (
-    Evidence,
-    Fault,
-    FaultContext,
-    FaultSpecError,
-    MissionSettings,
-    RowKind,
-)
+from simhost.faults.base import Evidence, Fault, FaultContext, FaultSpecError, RowKind
 from simhost.faults.spec import check_drone_round, parse_at
 
 if TYPE_CHECKING:
     from simhost.evidence import CaseRun
+    from simhost.faults.base import MissionSettings
 
 
 @dataclass

@@ -14,18 +14,12 @@ import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
-from simhost.faults.base import (
-    Evidence,
-    Fault,
-    FaultContext,
-    FaultSpecError,
-    MissionSettings,
-    RowKind,
-)
+from simhost.faults.base import Evidence, Fault, FaultContext, FaultSpecError, RowKind
 from simhost.faults.spec import check_drone_round
 
 if TYPE_CHECKING:
     from simhost.evidence import CaseRun
+    from simhost.faults.base import MissionSettings
 
 
 @dataclass

@@ -17,14 +17,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 from protocol import mavlink as mav
 from simhost.evidence import FLOAT32_M, live_equals_plan
-from simhost.faults.base import (
-    Evidence,
-    Fault,
-    FaultContext,
-    FaultSpecError,
-    MissionSettings,
-    RowKind,
-)
+from simhost.faults.base import Evidence, Fault, FaultContext, FaultSpecError, RowKind
 from simhost.faults.spec import check_drone_round
 from simhost.faults.vehicle_ops import (
     companion_ready,
@@ -36,6 +29,7 @@ from simhost.faults.vehicle_ops import (
 
 if TYPE_CHECKING:
     from simhost.evidence import CaseRun
+    from simhost.faults.base import MissionSettings
 
 DEFAULT_S = 1.5
 

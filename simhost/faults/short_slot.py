@@ -16,18 +16,12 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from simhost.evidence import CONVERGED_M, next_receive_slot, position_in, silent_checks
-from simhost.faults.base import (
-    Evidence,
-    Fault,
-    FaultContext,
-    FaultSpecError,
-    MissionSettings,
-    RowKind,
-)
+from simhost.faults.base import Evidence, Fault, FaultContext, FaultSpecError, RowKind
 from simhost.faults.spec import check_drone_round
 
 if TYPE_CHECKING:
     from simhost.evidence import CaseRun
+    from simhost.faults.base import MissionSettings
     from simhost.sensor_service import PutFn
 
 _SPEC = re.compile(r"^(\d+)@(\d+)(?::(\d+(?:\.\d*)?))?$")

@@ -21,19 +21,13 @@ from typing import TYPE_CHECKING, Any, ClassVar
 from protocol import mavlink as mav
 from protocol.ids import COMPANION_COMPID
 from simhost.evidence import live_equals_plan
-from simhost.faults.base import (
-    Evidence,
-    Fault,
-    FaultContext,
-    FaultSpecError,
-    MissionSettings,
-    RowKind,
-)
+from simhost.faults.base import Evidence, Fault, FaultContext, FaultSpecError, RowKind
 from simhost.faults.spec import check_drone_round
 from simhost.faults.vehicle_ops import parse_at_value
 
 if TYPE_CHECKING:
     from simhost.evidence import CaseRun
+    from simhost.faults.base import MissionSettings
 
 KINDS = ("stop", "slow", "interval")
 WATCH_S = 2.0
