@@ -169,8 +169,8 @@ class RoundRunner:
             except SlotExpired as exc:
                 self._held_late(ann, exc, start, budget)
                 return
-        fused = self._fused is not None and mode.name == "predict"
-        if fused and ann.hidden_emitters == 0:  # every bearing names its emitter
+        use_fused = self._fused is not None and mode.name == "predict"
+        if use_fused and ann.hidden_emitters == 0:  # every bearing names its emitter
             try:
                 self._run_fused(ann, obs, None, start, budget)
             except PerceptionError as exc:
@@ -180,7 +180,7 @@ class RoundRunner:
         try:
             lab = label(obs, ann, cfg.uav, cfg.formation, **self._identify_kw)
         except Ambiguous as exc:
-            if fused:
+            if use_fused:
                 assert self._fused is not None
                 lab = self._fused.resolve(ann, obs, exc, start)
                 if lab is not None:
@@ -198,7 +198,7 @@ class RoundRunner:
         except PerceptionError as exc:
             self._failed_perceive(ann, exc)
             return
-        if fused:
+        if use_fused:
             self._run_fused(ann, obs, lab, start, budget)
             return
         # 3. explore and judge
