@@ -33,7 +33,7 @@ from simhost.faults.spec import check_drone_round, parse_at
 
 if TYPE_CHECKING:
     from simhost.evidence import CaseRun
-    from simhost.mission.config import MissionConfig
+    from simhost.faults.base import MissionSettings
 
 KINDS = ("malformed", "forged")
 
@@ -68,7 +68,7 @@ class AttackMavlink(Fault):
             raise FaultSpecError(f"{cls.option}: KIND must be malformed or forged, got {kind!r}")
         return cls(k, r, kind)
 
-    def check(self, n_drones: int, n_rounds: int, cfg: MissionConfig) -> None:
+    def check(self, n_drones: int, n_rounds: int, cfg: MissionSettings) -> None:
         check_drone_round(self, n_drones, n_rounds)
         if self.kind == "forged" and not cfg.network.signing:
             raise FaultSpecError(f"{self}: a forged attack needs --signing")

@@ -29,7 +29,7 @@ from simhost.faults.vehicle_ops import (
 
 if TYPE_CHECKING:
     from simhost.evidence import CaseRun
-    from simhost.mission.config import MissionConfig
+    from simhost.faults.base import MissionSettings
 
 DEFAULT_S = 1.5
 
@@ -66,7 +66,7 @@ class SetpointLoss(Fault):
             raise FaultSpecError(f"{cls.option}: SECONDS must be in (0, 30], got {seconds!r}")
         return cls(k, r, seconds)
 
-    def check(self, n_drones: int, n_rounds: int, cfg: MissionConfig) -> None:
+    def check(self, n_drones: int, n_rounds: int, cfg: MissionSettings) -> None:
         check_drone_round(self, n_drones, n_rounds)
 
     def before_round(self, r: int, ctx: FaultContext) -> None:
