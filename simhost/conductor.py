@@ -353,6 +353,12 @@ class Conductor:
                     )
                 time.sleep(0.02)
 
+    def adopt_links(self, links: Mapping[int, Any], *, altitude_m: float) -> None:
+        """Use ground-station links another part opened and prepared (a real autopilot fleet,
+        ``simhost.sitl``) as this conductor's; they are closed with it."""
+        self.altitude_m = altitude_m
+        self._links.update(links)
+
     def link_counters(self) -> dict[int, dict[str, int]]:
         return {k: dict(link.counters) for k, link in self._links.items()}
 

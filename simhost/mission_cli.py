@@ -46,6 +46,7 @@ from simhost.planner.noise_cli import heading_drift_deg_per_snapshot
 from simhost.planner.starts import default_start_spec, start_positions
 from simhost.report import report_passed
 from simhost.sensor import SNAPSHOT_INTERVAL_S
+from simhost.sitl import config as sitl_config
 from simhost.vehicle.registry import DEFAULT_PERSONALITY, PERSONALITIES
 
 
@@ -178,6 +179,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "are missing [1 predict, 5 probe]",
     )
     faults.add_arguments(f)  # one option per fault kind (simhost/faults/)
+    sitl_config.add_arguments(p)  # --vehicles sitl and its options (docs/sitl.md)
 
 
 def config_from_args(args: argparse.Namespace) -> MissionConfig:
@@ -203,6 +205,9 @@ def _planned_rounds(plan: PlanConfig) -> int:
 
 
 def _config(args: argparse.Namespace, formation: Formation, start: str) -> MissionConfig:
+    sitl = sitl_config.from_args(args)  # a missing or non-executable binary: exit 2, named
+    if sitl is not None and args.autopilot != "ardupilot":
+        raise ValueError("--vehicles sitl flies ArduCopter: --autopilot must be ardupilot")
     return MissionConfig(
         network=NetworkConfig(
             run=args.run,
@@ -237,6 +242,7 @@ def _config(args: argparse.Namespace, formation: Formation, start: str) -> Missi
             autopilot=args.autopilot,
             hover_error_m=args.hover_error_m,
             odometry_drift_m_per_round=args.odometry_drift_m_per_round,
+            sitl=sitl,
         ),
         conductor=ConductorConfig(
             round_timeout_s=_round_timeout_s(args), resend_after_s=args.resend_after_s
@@ -309,4 +315,6 @@ def run(args: argparse.Namespace) -> int:
 def _round_timeout_s(args: argparse.Namespace) -> float:
     if args.round_timeout_s is not None:
         return float(args.round_timeout_s)
+    if getattr(args, "vehicles", "sim") == "sitl":  # flights and settling on real ArduCopter
+        return sitl_config.SITL_ROUND_TIMEOUT_S / max(1.0, args.sitl_speedup) + 10.0
     return 600.0 if (args.explore == "probe" and args.dynamics == "kinematic") else 10.0

@@ -395,6 +395,9 @@ def render_markdown(report: Mapping[str, Any]) -> str:
     from simhost.report_noise import noise_markdown
 
     out += noise_markdown(report)
+    from simhost.sitl.report import markdown_lines as sitl_markdown
+
+    out += sitl_markdown(report)
     idents = report.get("identifications") or {}
     if idents:
         out += [

@@ -104,6 +104,12 @@ class FleetConfig:
     autopilot: str = "ardupilot"  # the vehicles' personality (simhost.vehicle.PERSONALITIES)
     hover_error_m: float = 0.0  # std per axis of the hold error about the target, per round
     odometry_drift_m_per_round: float = 0.0  # random walk of the reported local position
+    sitl: Any = None  # simhost.sitl.config.SitlConfig: real ArduCopter SITL (--vehicles sitl)
+
+    @property
+    def vehicles(self) -> str:
+        """Which vehicles fly: ``sim`` (built-in) or ``sitl`` (real ArduCopter processes)."""
+        return "sim" if self.sitl is None else "sitl"
 
     def personality(self) -> Personality:
         """A new personality object of :attr:`autopilot` (ValueError naming the known ones)."""
@@ -281,6 +287,9 @@ class MissionConfig:
             d["heading_drift_deg"] = s.heading_drift_deg
             d["hover_error_m"] = self.fleet.hover_error_m
             d["odometry_drift_m_per_round"] = self.fleet.odometry_drift_m_per_round
+        if self.fleet.sitl is not None:  # built-in missions keep the keys they always had
+            d["vehicles"] = self.fleet.vehicles
+            d.update(self.fleet.sitl.to_dict())
         if s.seed != p.seed:
             d["sensor_seed"] = s.seed
         if self.faults.seed != p.seed:

@@ -206,6 +206,11 @@ class Mission:
 
         cfg, plan = self.cfg, self.plan
         assert plan is not None
+        if cfg.fleet.sitl is not None:  # real ArduCopter SITL processes (docs/sitl.md)
+            from simhost.sitl.mission import start_fleet
+
+            self.fleet = start_fleet(self)
+            return
         self.fleet = Fleet(
             plan.start_xy,
             base_port=cfg.network.base_port,
@@ -223,6 +228,8 @@ class Mission:
     def _read_fleet(self) -> None:
         self._final["vehicles"] = {v.drone_id: dict(v.counters) for v in self.fleet.vehicles}
         self._final["live_xy"] = np.stack([v.position_xy for v in self.fleet.vehicles])
+        if hasattr(self.fleet, "records"):  # a real autopilot fleet (simhost.sitl)
+            self._final["sitl"] = self.fleet.records()
 
     def _start_sensor(self) -> None:
         from simhost.sensor_service import SensorService
@@ -237,7 +244,11 @@ class Mission:
             onboard=self.cfg.timing.slotted,
             # a probe is a flight under kinematic dynamics: the companion's query timeout (its
             # move model's flight time + --probe-timeout-s) bounds the wait, not this one
-            probe_timeout_s=2.0 if self.cfg.fleet.dynamics == "instant" else 60.0,
+            probe_timeout_s=(
+                2.0
+                if self.cfg.fleet.dynamics == "instant" and self.cfg.fleet.sitl is None
+                else 60.0
+            ),
             snapshots=self.cfg.sensor.snapshots,
             heading_drift_rad=self.cfg.sensor.heading_drift_rad,
         )
@@ -273,7 +284,11 @@ class Mission:
         return companion_command(
             k,
             run=cfg.network.run,
-            mavlink_url=cfg.network.vehicle_url(k),
+            mavlink_url=(
+                self.fleet.companion_url(k)  # SITL: its own SERIAL1, never the conductor's
+                if hasattr(self.fleet, "companion_url")
+                else cfg.network.vehicle_url(k)
+            ),
             zenoh_connect=self.zenoh_endpoint,
             signing_key_file=self.signing_key_file,
             search=plan.info["search_params"],
@@ -341,19 +356,25 @@ class Mission:
         t = time.monotonic()
         urls = {k: cfg.network.vehicle_url(k) for k in range(n)}
         personality = self.fleet.personality
-        conductor.prepare_vehicles(
-            urls,
-            altitude_m=cfg.fleet.altitude_m,
-            signing_key=self.signing_key,
-            personality=personality,
-            # PX4's OFFBOARD step waits for the companions' setpoints: as long as they may take
-            timeout_s=max(vehicle_step_timeout_s(n), cfg.companions.timeout_s),
-        )
-        self.timings["prepare_vehicles_s"] = time.monotonic() - t
-        self.say(
-            f"vehicles ({personality.name}) armed, {personality.offboard_mode}, at "
-            f"{cfg.fleet.altitude_m:g} m"
-        )
+        if cfg.fleet.sitl is not None:  # real ArduCopter: streams, EKF, GUIDED, arm, takeoff
+            from simhost.sitl.mission import prepare_fleet
+
+            prepare_fleet(self)
+        else:
+            conductor.prepare_vehicles(
+                urls,
+                altitude_m=cfg.fleet.altitude_m,
+                signing_key=self.signing_key,
+                personality=personality,
+                # PX4's OFFBOARD step waits for the companions' setpoints: as long as they may
+                # take
+                timeout_s=max(vehicle_step_timeout_s(n), cfg.companions.timeout_s),
+            )
+            self.timings["prepare_vehicles_s"] = time.monotonic() - t
+            self.say(
+                f"vehicles ({personality.name}) armed, {personality.offboard_mode}, at "
+                f"{cfg.fleet.altitude_m:g} m"
+            )
 
         t = time.monotonic()
         timeout_s = cfg.companions.timeout_s
@@ -448,6 +469,10 @@ class Mission:
             rep["faults"] = self.faults.report(FAULTS)
         rep["summary"]["companions_absent"] = sorted({k for r in self.results for k in r.absent})
         rep["summary"]["resends"] = sum(r.resends for r in self.results)
+        if "sitl" in self._final:
+            from simhost.sitl.report import add_sitl_report
+
+            add_sitl_report(rep, self._final["sitl"], self.cfg)
         if self.silent is not None:
             self.silent.add_to_report(rep)
         self.timings["report_s"] = time.monotonic() - t

@@ -57,15 +57,22 @@ def max_move_m(predicted_xy: np.ndarray) -> float:
     return float(np.max(np.hypot(*np.moveaxis(np.diff(p, axis=0), -1, 0))))
 
 
-def slot_minimum(explore: str, dynamics: str, predicted_xy: np.ndarray, guard_s: float) -> dict:
+def slot_minimum(
+    explore: str,
+    dynamics: str,
+    predicted_xy: np.ndarray,
+    guard_s: float,
+    move: MoveModel | None = None,
+) -> dict:
     """The documented minimum slot of a plan: the guard, the worst clock offset, the mode's
     measured round work (``ExploreMode.slot_work_s``) and the plan's largest move (flown with
     the fleet's dynamics and seen settled). ``slot_s`` is None when there is no documented
     minimum: a mode whose round work was never measured (``slot_work_s`` None), and a mode that
     probes (``uses_search_step``) with kinematic dynamics, every probe a flight, hundreds a
-    round."""
+    round. ``move``: the vehicles' own move model (SITL: their WPNAV limits, simhost.sitl)."""
     mode = get_explore_mode(explore)
-    move = MoveModel(kind="instant" if dynamics == "instant" else "kinematic")
+    if move is None:
+        move = MoveModel(kind="instant" if dynamics == "instant" else "kinematic")
     longest = max_move_m(predicted_xy)
     out: dict[str, Any] = {
         "guard_s": guard_s,
@@ -93,8 +100,13 @@ class SilentMission:
         self.slots: SlotMission | None = None
         self.rounds: SilentRounds | None = None
         self.unbriefed: list[int] = []
+        self.move_args: tuple[str, ...] = ()  # the vehicles' own move model (SITL)
         plan = mission.plan
         assert plan is not None
+        if cfg.fleet.sitl is not None:  # known once the vehicles run: set_move_model
+            self.minimum: dict[str, Any] = {}
+            self.slot_s = float(cfg.timing.slot_s or 0.0)
+            return
         self.minimum = slot_minimum(
             cfg.plan.explore, cfg.fleet.dynamics, plan.predicted_xy, cfg.timing.guard_s
         )
@@ -105,6 +117,23 @@ class SilentMission:
                 "minimum slot: give --slot-s"
             )
         self.slot_s = float(slot_s)
+
+    def set_move_model(self, move: MoveModel, info: dict[str, Any], args: tuple[str, ...]) -> None:
+        """The vehicles' own move model (real autopilots: simhost.sitl.mission): the minimum slot
+        from it, the slot length when ``--slot-s`` was not given, the companions' options."""
+        m, cfg = self.m, self.m.cfg
+        assert m.plan is not None
+        self.minimum = {
+            **slot_minimum(
+                cfg.plan.explore, "kinematic", m.plan.predicted_xy, cfg.timing.guard_s, move
+            ),
+            "vehicles": info,
+        }
+        self.move_args = args
+        if cfg.timing.slot_s is None:
+            if self.minimum["slot_s"] is None:
+                raise MissionError(f"{cfg.plan.explore} mode on SITL has no minimum slot: --slot-s")
+            self.slot_s = float(self.minimum["slot_s"])
 
     # ---- set-up ----------------------------------------------------------------------------
 
@@ -122,6 +151,7 @@ class SilentMission:
             "slotted",
             "--move-model",
             "instant" if self.m.cfg.fleet.dynamics == "instant" else "kinematic",
+            *self.move_args,
         ]
         if self.brief is not None:
             args += ["--mission", str(self.brief_file)]
@@ -135,7 +165,14 @@ class SilentMission:
         assert conductor is not None and m.companions is not None and m.sensor is not None
         t = time.monotonic()
         urls = {k: cfg.network.vehicle_url(k) for k in range(n)}
-        conductor.prepare_vehicles(urls, altitude_m=cfg.fleet.altitude_m, signing_key=m.signing_key)
+        if cfg.fleet.sitl is not None:
+            from simhost.sitl.mission import prepare_fleet
+
+            prepare_fleet(m)
+        else:
+            conductor.prepare_vehicles(
+                urls, altitude_m=cfg.fleet.altitude_m, signing_key=m.signing_key
+            )
         m.timings["prepare_vehicles_s"] = time.monotonic() - t
         m.say(f"vehicles armed, GUIDED, at {cfg.fleet.altitude_m:g} m")
         t = time.monotonic()

@@ -1,0 +1,92 @@
+"""``--vehicles sitl`` options: the parsed, checked configuration of a SITL fleet."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from simhost.sitl.geodesy import GeoOrigin
+from simhost.sitl.process import ENV_BINARY, default_defaults, resolve_binary
+
+VEHICLE_KINDS = ("sim", "sitl")
+DEFAULT_GEO = GeoOrigin()  # ArduPilot SITL's default site
+#: boot timeout: process start to EKF ready, GUIDED and armed (42 s at speedup 1, measured)
+DEFAULT_BOOT_TIMEOUT_S = 120.0
+#: round timeout on SITL: a first round of Table 9 moves up to 15 m (flight and settling)
+SITL_ROUND_TIMEOUT_S = 60.0
+
+
+@dataclass(frozen=True)
+class SitlConfig:
+    binary: Path
+    speedup: float = 1.0
+    defaults: Path | None = None
+    boot_timeout_s: float = DEFAULT_BOOT_TIMEOUT_S
+    origin: GeoOrigin = DEFAULT_GEO
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "sitl_binary": str(self.binary),
+            "sitl_speedup": self.speedup,
+            "sitl_defaults": None if self.defaults is None else str(self.defaults),
+            "sitl_boot_timeout_s": self.boot_timeout_s,
+            "sitl_origin": [self.origin.lat_deg, self.origin.lon_deg, self.origin.alt_m],
+        }
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("real autopilots (docs/sitl.md)")
+    g.add_argument(
+        "--vehicles",
+        choices=VEHICLE_KINDS,
+        default="sim",
+        help="sim: the built-in vehicle simulation (default); sitl: one real ArduCopter SITL "
+        "process per drone",
+    )
+    g.add_argument(
+        "--sitl-binary",
+        metavar="PATH",
+        help=f"the ArduCopter SITL binary [${ENV_BINARY}]",
+    )
+    g.add_argument("--sitl-speedup", type=float, default=1.0, help="SITL --speedup [1]")
+    g.add_argument(
+        "--sitl-defaults",
+        metavar="FILE",
+        help="SITL parameter defaults [copter.parm beside the binary, when present]",
+    )
+    g.add_argument(
+        "--sitl-boot-timeout-s",
+        type=float,
+        default=None,
+        help=f"start to EKF ready and armed, per vehicle [{DEFAULT_BOOT_TIMEOUT_S:g} s / speedup,"
+        " at least 30 s]",
+    )
+
+
+def from_args(args: argparse.Namespace) -> SitlConfig | None:
+    """None for ``--vehicles sim``; a :class:`~simhost.sitl.process.SitlBinaryError` (a
+    ValueError naming the path) for a missing or non-executable binary."""
+    if getattr(args, "vehicles", "sim") != "sitl":
+        for opt in ("sitl_binary", "sitl_defaults", "sitl_boot_timeout_s"):
+            if getattr(args, opt, None) is not None:
+                raise ValueError(f"--{opt.replace('_', '-')} needs --vehicles sitl")
+        return None
+    binary = resolve_binary(args.sitl_binary)
+    speedup = float(args.sitl_speedup)
+    if not (math.isfinite(speedup) and 0 < speedup <= 20):
+        raise ValueError(f"--sitl-speedup must be in (0, 20], got {args.sitl_speedup!r}")
+    if args.sitl_defaults is not None:
+        defaults: Path | None = Path(args.sitl_defaults)
+        if not defaults.is_file():
+            raise ValueError(f"--sitl-defaults {args.sitl_defaults!r} does not exist")
+    else:
+        defaults = default_defaults(binary)
+    boot = args.sitl_boot_timeout_s
+    if boot is None:
+        boot = max(30.0, DEFAULT_BOOT_TIMEOUT_S / speedup)
+    if not (math.isfinite(boot) and boot > 0):
+        raise ValueError(f"--sitl-boot-timeout-s must be > 0, got {boot!r}")
+    return SitlConfig(binary=binary, speedup=speedup, defaults=defaults, boot_timeout_s=boot)

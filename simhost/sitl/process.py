@@ -1,0 +1,164 @@
+"""One ArduCopter SITL process: its binary, its directory, its ports, its console.
+
+The binary is the user's own (``--sitl-binary`` or ``$EMCON_SITL_BINARY``; docs/sitl.md says how
+to build it). Each instance runs in its own directory (``eeprom.bin``, ``logs/``, ``terrain/``
+and ``console.log``, its stdout and stderr) with its own ports: with ``--base-port B`` SITL puts
+SERIAL0 on TCP ``B``, SERIAL1 on ``B + 2`` and SERIAL2 on ``B + 3`` (checked in ArduPilot's
+``SITL_cmdline.cpp``, /work/shared/sitl/README.md), and ``--rc-in-port`` moves its RC-in UDP port
+off ``5501 + 10 K``. It is ended by its own pid (SIGTERM, then SIGKILL), never by name.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO
+
+ENV_BINARY = "EMCON_SITL_BINARY"
+
+#: TCP offsets of SITL's serial ports from its ``--base-port``
+SERIAL_OFFSETS = {0: 0, 1: 2, 2: 3}
+#: UDP offset of the RC-in port we give each instance (``--rc-in-port``)
+RC_IN_OFFSET = 4
+
+
+class SitlBinaryError(ValueError):
+    """No usable ArduCopter SITL binary; the message names the path and what is wrong."""
+
+
+def resolve_binary(path: str | None) -> Path:
+    """The SITL binary: ``path``, else ``$EMCON_SITL_BINARY``; :class:`SitlBinaryError` naming it
+    when missing or not executable."""
+    given = path or os.environ.get(ENV_BINARY)
+    if not given:
+        raise SitlBinaryError(
+            f"--vehicles sitl needs the ArduCopter SITL binary: give --sitl-binary PATH or set "
+            f"${ENV_BINARY} (build it: docs/sitl.md)"
+        )
+    p = Path(given).expanduser()
+    if not p.is_file():
+        raise SitlBinaryError(f"SITL binary {str(p)!r} does not exist (or is not a file)")
+    if not os.access(p, os.X_OK):
+        raise SitlBinaryError(f"SITL binary {str(p)!r} is not executable")
+    return p.resolve()
+
+
+def default_defaults(binary: Path) -> Path | None:
+    """``copter.parm`` beside the binary, when present (ArduPilot's default SITL parameters)."""
+    parm = Path(binary).parent / "copter.parm"
+    return parm if parm.is_file() else None
+
+
+def serial_port(base_port: int, n: int) -> int:
+    """TCP port of SERIALn of an instance started with ``--base-port base_port``."""
+    return base_port + SERIAL_OFFSETS[n]
+
+
+@dataclass(frozen=True)
+class SitlSpec:
+    """How to start one instance."""
+
+    binary: Path
+    workdir: Path
+    instance: int  # -I K
+    sysid: int
+    base_port: int  # SERIAL0 on TCP base_port
+    home: str  # LAT,LON,ALT,YAW
+    speedup: float = 1.0
+    defaults: Path | None = None
+    model: str = "+"
+
+    @property
+    def rc_in_port(self) -> int:
+        return self.base_port + RC_IN_OFFSET
+
+    def command(self) -> list[str]:
+        cmd = [
+            str(self.binary),
+            "--model",
+            self.model,
+            "--speedup",
+            f"{self.speedup:g}",
+        ]
+        if self.defaults is not None:
+            cmd += ["--defaults", str(self.defaults)]
+        return [
+            *cmd,
+            "-w",
+            "--base-port",  # before -I: SERIAL0 = B exactly
+            str(self.base_port),
+            "--rc-in-port",
+            str(self.rc_in_port),
+            "-I",
+            str(self.instance),
+            "--sysid",
+            str(self.sysid),
+            "--home",
+            self.home,
+            "--serial0",
+            "tcp:0",  # listen without waiting for a client (stock: tcp:0:wait)
+        ]  # SERIAL1 (tcp:2) and SERIAL2 (tcp:3) keep SITL's defaults
+
+
+class SitlProcess:
+    """A running ArduCopter SITL (see the module docstring)."""
+
+    def __init__(self, spec: SitlSpec) -> None:
+        self.spec = spec
+        self.proc: subprocess.Popen[bytes] | None = None
+        self._console: IO[bytes] | None = None
+
+    @property
+    def console_path(self) -> Path:
+        return self.spec.workdir / "console.log"
+
+    @property
+    def pid(self) -> int | None:
+        return None if self.proc is None else self.proc.pid
+
+    def start(self) -> int:
+        self.spec.workdir.mkdir(parents=True, exist_ok=True)
+        self._console = self.console_path.open("wb")
+        cmd = self.spec.command()
+        self.proc = subprocess.Popen(
+            cmd,
+            cwd=self.spec.workdir,
+            stdout=self._console,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+        )
+        return self.proc.pid
+
+    def running(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+    def returncode(self) -> int | None:
+        return None if self.proc is None else self.proc.poll()
+
+    def console_tail(self, lines: int = 12) -> str:
+        """The last lines of the console log (for an error message)."""
+        try:
+            text = self.console_path.read_text(errors="replace")
+        except OSError:
+            return ""
+        return "\n".join(text.splitlines()[-lines:])
+
+    def stop(self, timeout_s: float = 3.0) -> None:
+        """SIGTERM by pid, SIGKILL after ``timeout_s``; idempotent."""
+        p = self.proc
+        if p is not None and p.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                p.send_signal(signal.SIGTERM)
+            try:
+                p.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                with contextlib.suppress(ProcessLookupError):
+                    p.kill()
+                p.wait(timeout=5.0)
+        if self._console is not None:
+            self._console.close()
+            self._console = None
