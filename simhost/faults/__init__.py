@@ -19,6 +19,9 @@ reliability checks), seeded and scheduled by round so a run can be repeated exac
 * ``--mode-change K@R[:MODE]`` (:mod:`.modes`): LOITER (or MODE) for 1 s, then back.
 * ``--rtl K@R`` (:mod:`.rtl`): vehicle K sent home; its companion must stop and say so.
 * ``--setpoint-loss K@R[:SECONDS]`` (:mod:`.setpoints`): vehicle K gets no setpoint for a while.
+* ``--sitl-wind SPD[:DIR[:TURB]]@R`` (:mod:`.sitl_wind`), ``--gps-glitch K@R:N,E``
+  (:mod:`.gps_glitch`), ``--gps-loss K@R`` (:mod:`.gps_loss`): ArduPilot's simulator parameters
+  on real ArduCopter SITL vehicles (``--vehicles sitl``, docs/sitl.md).
 
 Flight-controller faults act through the conductor's ground-station links
 (:meth:`simhost.conductor.Conductor.gcs_link`) with the vehicles' personality's mode numbers
@@ -58,6 +61,8 @@ from simhost.faults.boot import BootOrder
 from simhost.faults.clock_offset import ClockOffset
 from simhost.faults.cut import CutMavlink
 from simhost.faults.fuzz import ZenohFuzz
+from simhost.faults.gps_glitch import GpsGlitch
+from simhost.faults.gps_loss import GpsLoss
 from simhost.faults.kill import KillCompanion
 from simhost.faults.late_start import LateStart
 from simhost.faults.missed_slot import MissedSlot
@@ -67,6 +72,7 @@ from simhost.faults.router import RestartRouter
 from simhost.faults.rtl import RtlMidMission
 from simhost.faults.setpoints import SetpointLoss
 from simhost.faults.short_slot import ShortSlot
+from simhost.faults.sitl_wind import SitlWind
 from simhost.faults.streams import GcsStreams
 
 #: Every fault kind, in the order of their options and of their actions within a round.
@@ -86,6 +92,9 @@ FAULTS: tuple[type[Fault], ...] = (
     ModeChange,
     RtlMidMission,
     SetpointLoss,
+    SitlWind,
+    GpsGlitch,
+    GpsLoss,
 )
 
 __all__ = [
@@ -101,6 +110,8 @@ __all__ = [
     "FaultSet",
     "FaultSpecError",
     "GcsStreams",
+    "GpsGlitch",
+    "GpsLoss",
     "KillCompanion",
     "LateStart",
     "MissedSlot",
@@ -111,6 +122,7 @@ __all__ = [
     "RtlMidMission",
     "SetpointLoss",
     "ShortSlot",
+    "SitlWind",
     "ZenohFuzz",
     "add_arguments",
     "config_values",

@@ -33,6 +33,7 @@ import numpy as np
 from protocol.ids import GCS_SYSID, gcs_compid_of, sysid_of, vehicle_port
 from simhost.sitl.geodesy import LOCATION_SCALING_FACTOR_INV, GeoOrigin
 from simhost.sitl.process import SitlProcess, SitlSpec, serial_port
+from simhost.sitl.tap import CompanionTap
 from simhost.sitl.vehicle import STREAMS_US, SitlVehicle
 
 #: parameters set on every vehicle after boot (PARAM_SET on the ground station's link)
@@ -90,6 +91,7 @@ class SitlFleet:
         self.processes: list[SitlProcess] = []
         self.vehicles: list[SitlVehicle] = []
         self.links: dict[int, Any] = {}
+        self.taps: dict[int, Any] = {}  # CompanionTap per drone: the companion's SERIAL1 relay
         self.timings: dict[int, dict[str, float]] = {}
         self._t_start: float | None = None
         self._closed = False
@@ -103,7 +105,10 @@ class SitlFleet:
         return f"tcp:{self.host}:{serial_port(self.instance_base_port(k), 0)}"
 
     def companion_url(self, k: int) -> str:
-        """SERIAL1 (TELEM2 on a real drone): drone k's companion."""
+        """SERIAL1 (TELEM2 on a real drone): drone k's companion, through its recording relay
+        (:mod:`simhost.sitl.tap`: the companion's packets in ``mission.tlog``)."""
+        if k in self.taps:
+            return f"tcp:{self.host}:{self.taps[k].port}"
         return f"tcp:{self.host}:{serial_port(self.instance_base_port(k), 1)}"
 
     def spare_url(self, k: int) -> str:
@@ -166,6 +171,14 @@ class SitlFleet:
                 )
                 self.links[k] = link
                 link.start()
+                tap = CompanionTap(
+                    (self.host, serial_port(self.instance_base_port(k), 1)),
+                    tlog=self.tlog,
+                    sysid=sysid_of(k),
+                )
+                self.taps[k] = tap
+                tap.start()
+                self.vehicles[k].counters_from = tap.counters
         except BaseException:
             self.close()
             raise
@@ -299,6 +312,9 @@ class SitlFleet:
         if self._closed:
             return
         self._closed = True
+        for tap in self.taps.values():
+            with contextlib.suppress(Exception):
+                tap.close()
         for link in self.links.values():
             with contextlib.suppress(Exception):
                 link.close()

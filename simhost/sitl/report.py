@@ -15,12 +15,27 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 LIVE_VS_PLAN_WHY = (
     "the planner flies ideal vehicles; ArduCopter holds each target only to its EKF's estimate "
     "(EKF vs truth: centimetres), wanders in hover, overshoots and is read on SIMSTATE's 1e-7 "
     "degree grid (1.1 cm north), so the live positions leave the plan's after the first round "
     "and the next rounds correct from where the vehicles truly are"
 )
+
+
+def shape_error_m(live_xy: Any, desired_xy: Any) -> float:
+    """Max distance of the live positions from the desired formation placed on the references'
+    *true* places (the similarity mapping desired FY00, FY01 onto live FY00, FY01): the shape
+    error, without the references' own offsets (which no bearing can see: the formation frame
+    is defined by them). A diagnostic beside the true error, never instead of it."""
+    live, des = np.asarray(live_xy, float), np.asarray(desired_xy, float)
+    a, b = complex(*des[0]), complex(*des[1])
+    la, lb = complex(*live[0]), complex(*live[1])
+    s = (lb - la) / (b - a)
+    placed = [la + s * (complex(*p) - a) for p in des]
+    return float(max(abs(complex(*q) - p) for q, p in zip(live, placed, strict=True)))
 
 
 def add_sitl_report(rep: dict[str, Any], records: dict[str, dict[str, Any]], cfg: Any) -> None:
@@ -41,8 +56,21 @@ def add_sitl_report(rep: dict[str, Any], records: dict[str, dict[str, Any]], cfg
         "max_ekf_vs_truth_m": worst("ekf_vs_truth_m"),
         "max_overshoot_m": worst("max_overshoot_m"),
         "max_live_vs_planned_m": max(lvp) if lvp else None,
+        "final_reference_offsets_m": _reference_offsets(rep),
+        "final_max_shape_error_m": (
+            shape_error_m(rep["live_final_xy"], rep["desired_xy"])
+            if rep.get("live_final_xy") is not None
+            else None
+        ),
         "live_vs_planned_why": LIVE_VS_PLAN_WHY,
     }
+
+
+def _reference_offsets(rep: dict[str, Any]) -> list[float] | None:
+    if rep.get("live_final_xy") is None:
+        return None
+    live, des = np.asarray(rep["live_final_xy"]), np.asarray(rep["desired_xy"])
+    return [float(np.hypot(*(live[k] - des[k]))) for k in (0, 1)]
 
 
 def markdown_lines(rep: dict[str, Any]) -> list[str]:
@@ -60,6 +88,8 @@ def markdown_lines(rep: dict[str, Any]) -> list[str]:
         f"- start to all ready (EKF, GUIDED, armed, at altitude): {s['max_start_to_ready_s']} s",
         f"- largest EKF-vs-truth offset at the end: {s['max_ekf_vs_truth_m']:.4f} m",
         f"- largest overshoot: {s['max_overshoot_m']:.3f} m",
+        f"- references FY00, FY01 off their places by {s['final_reference_offsets_m']} m (truth); "
+        f"shape error on the references' true places: {s['final_max_shape_error_m']} m",
         f"- live against plan: up to {s['max_live_vs_planned_m']} m: {s['live_vs_planned_why']}",
         "",
         "| drone | start to ready (s) | EKF ready (s) | EKF - truth (m) | max overshoot (m) |",

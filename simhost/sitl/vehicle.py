@@ -15,8 +15,13 @@ ground station's own link (SERIAL0, MAVLink 255/``gcs_compid_of(k)``):
   on) is :attr:`true_altitude_m`.
 * :meth:`wait_for_target`: the vehicle has applied the target (POSITION_TARGET_LOCAL_NED, the
   GUIDED target ArduCopter reports, equals it to 1 mm) and is **settled** on it: by its EKF
-  within :data:`SETTLE_POS_M` horizontally and :data:`SETTLE_ALT_M` vertically, moving slower
-  than :data:`SETTLE_SPEED_M_S` (EKF and truth), for :data:`SETTLE_DWELL_S` of simulated time.
+  within :data:`SETTLE_POS_M` horizontally and :data:`SETTLE_ALT_M` vertically, truly (SIM_STATE
+  velocity) slower than :data:`SETTLE_TRUE_SPEED_M_S` and by its EKF slower than
+  :data:`SETTLE_EKF_SPEED_M_S`, all for :data:`SETTLE_DWELL_S` of simulated time. Measured on
+  this build: after a move ArduCopter's EKF position rests 1.5-2.5 cm from the target and its EKF
+  velocity reads about 2 cm/s while the truth moves < 0.5 cm/s, so an EKF-only criterion of a
+  few centimetres never fires; after a 12 m move it overshoots 0.46 m and creeps back at
+  5-15 cm/s for about 5 s, which the truth-speed bound waits out (docs/sitl.md).
 
 Largest overshoot of each move (truth, past the target along the move) is kept for the report.
 """
@@ -52,10 +57,11 @@ EKF_UNINITIALIZED = 1024
 EKF_GPS_GLITCHING = 32768
 
 #: settle thresholds (see the module docstring and docs/sitl.md)
-SETTLE_POS_M = 0.02
+SETTLE_POS_M = 0.03
 SETTLE_ALT_M = 0.10
-SETTLE_SPEED_M_S = 0.03
-SETTLE_DWELL_S = 0.5  # simulated seconds (SIMSTATE time_boot is not sent: wall x speedup)
+SETTLE_TRUE_SPEED_M_S = 0.02
+SETTLE_EKF_SPEED_M_S = 0.04
+SETTLE_DWELL_S = 1.5  # simulated seconds (wall seconds x speedup)
 TARGET_MATCH_M = 1e-3
 
 #: stream intervals asked on the ground station's link (simulated-time microseconds)
@@ -101,19 +107,27 @@ class SitlVehicle:
         self.applied_target_ned: tuple[float, float, float] | None = None
         self.landed_state: int | None = None
         self.statustext: deque[str] = deque(maxlen=20)
-        self.counters: dict[str, int] = {}
+        self._counters: dict[str, int] = {}
+        self.counters_from: dict[str, int] = {}  # the companion tap's (setpoints_received)
         self._settled_since: float | None = None
         self._settled_target: tuple[float, float, float] | None = None
         # overshoot bookkeeping: the current move's start and target, the largest overshoot
         self._move: tuple[np.ndarray, np.ndarray] | None = None
         self.max_overshoot_m = 0.0
         self.max_overshoot_move_m = 0.0
+        self.targets_applied = 0  # distinct GUIDED targets seen (POSITION_TARGET_LOCAL_NED)
+        self.target_downs: set[float] = set()  # their NED down values (the mission altitude)
         self._last_truth_t: float | None = None
         link.add_listener(self._on_message)
 
     # ---- reader thread ---------------------------------------------------------------------
     def _count(self, name: str) -> None:
-        self.counters[name] = self.counters.get(name, 0) + 1
+        self._counters[name] = self._counters.get(name, 0) + 1
+
+    @property
+    def counters(self) -> dict[str, int]:
+        """Messages read on the ground station's link and the companion tap's counts."""
+        return {**self._counters, **self.counters_from}
 
     def _on_message(self, msg: Any) -> None:
         if self._tlog is not None:
@@ -153,6 +167,8 @@ class SitlVehicle:
             with self._cond:
                 if self.applied_target_ned is None or _dist3(t, self.applied_target_ned) > 1e-4:
                     self._new_move(t)
+                    self.targets_applied += 1
+                    self.target_downs.add(round(t[2], 4))
                 self.applied_target_ned = t
                 self._cond.notify_all()
         elif mid == MSG_GPS_GLOBAL_ORIGIN:
@@ -192,8 +208,8 @@ class SitlVehicle:
         ok = (
             horiz < SETTLE_POS_M
             and abs(pos[2] - tgt[2]) < SETTLE_ALT_M
-            and speed < SETTLE_SPEED_M_S
-            and not tspeed >= SETTLE_SPEED_M_S  # nan (no SIM_STATE yet) passes
+            and speed < SETTLE_EKF_SPEED_M_S
+            and not tspeed >= SETTLE_TRUE_SPEED_M_S  # nan (no SIM_STATE yet) passes
         )
         if not ok or self._settled_target != tgt:
             self._settled_target = tgt if ok else None
@@ -274,6 +290,8 @@ class SitlVehicle:
             "true_altitude_m": self.true_altitude_m,
             "ekf_altitude_m": self.altitude_m,
             "ekf_flags": self.ekf_flags,
+            "targets_applied": self.targets_applied,
+            "target_altitudes_m": sorted({-d for d in self.target_downs}),
         }
 
 

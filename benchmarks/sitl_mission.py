@@ -1,0 +1,142 @@
+"""Benchmark: CPU and memory of a fleet of real ArduCopter SITL during a whole mission.
+
+Runs ``emcon-simhost mission --vehicles sitl`` as a child process (any extra mission options
+after ``--``) and samples, every ``--period-s``, every process below it from ``/proc``: the
+ArduCopter SITL processes, the companions and the simhost itself. Prints, per group, the mean
+and peak CPU (percent of one core, summed over the group) and the peak resident memory (summed
+and per process), the mission's own summary line, and the load average before and after.
+
+    .venv/bin/python benchmarks/sitl_mission.py [--binary PATH] [--speedup 1] [--rounds 15]
+        [-- --formation circle:10:100 ...]
+
+The binary: ``--binary``, else ``$EMCON_SITL_BINARY``, else ``../shared/sitl/arducopter``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+TICK = os.sysconf("SC_CLK_TCK")
+PAGE = os.sysconf("SC_PAGE_SIZE")
+
+
+def _children(pid: int) -> list[int]:
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            kids = Path(f"/proc/{p}/task/{p}/children").read_text().split()
+        except OSError:
+            continue
+        for c in map(int, kids):
+            out.append(c)
+            todo.append(c)
+    return out
+
+
+def _sample(pid: int) -> tuple[float, int, str] | None:
+    """(cpu seconds, rss bytes, group) of one process, or None when it is gone."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        statm = Path(f"/proc/{pid}/statm").read_text().split()
+        cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+    except OSError:
+        return None
+    fields = stat.rsplit(")", 1)[1].split()
+    cpu = (int(fields[11]) + int(fields[12])) / TICK
+    rss = int(statm[1]) * PAGE
+    exe = os.path.basename(cmd[0].decode(errors="replace"))
+    if exe == "arducopter" or "arducopter" in exe:
+        group = "arducopter"
+    elif b"companion.cli" in cmd:
+        group = "companion"
+    else:
+        group = "other"
+    return cpu, rss, group
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--binary", default=None)
+    ap.add_argument("--speedup", type=float, default=1.0)
+    ap.add_argument("--rounds", type=int, default=15)
+    ap.add_argument("--period-s", type=float, default=1.0)
+    ap.add_argument("mission_args", nargs="*")
+    a = ap.parse_args(argv)
+    binary = (
+        a.binary
+        or os.environ.get("EMCON_SITL_BINARY")
+        or str(ROOT.parent / "shared" / "sitl" / "arducopter")
+    )
+    sys.path.insert(0, str(ROOT))
+    from simhost.ports import free_base_port, free_port
+
+    out = Path(tempfile.mkdtemp(prefix="sitl-bench-"))
+    cmd = [
+        sys.executable, "-m", "simhost.cli", "mission", "--vehicles", "sitl",
+        "--sitl-binary", binary, "--sitl-speedup", f"{a.speedup:g}", "--rounds", str(a.rounds),
+        "--base-port", str(free_base_port(16)), "--zenoh-listen", f"tcp/127.0.0.1:{free_port()}",
+        "--out", str(out), "--quiet", *a.mission_args,
+    ]  # fmt: skip
+    print("load average before:", " ".join(f"{x:.2f}" for x in os.getloadavg()))
+    print("command:", " ".join(cmd[2:]))
+    t0 = time.monotonic()
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    prev: dict[int, float] = {}
+    cpu_pct: dict[str, list[float]] = {"arducopter": [], "companion": [], "simhost": []}
+    rss_peak: dict[str, int] = {"arducopter": 0, "companion": 0, "simhost": 0}
+    rss_one: dict[str, int] = {"arducopter": 0, "companion": 0, "simhost": 0}
+    counts: dict[str, int] = {"arducopter": 0, "companion": 0}
+    last = time.monotonic()
+    while proc.poll() is None:
+        time.sleep(a.period_s)
+        now = time.monotonic()
+        dt = now - last
+        last = now
+        tot = {"arducopter": 0.0, "companion": 0.0, "simhost": 0.0}
+        rss = {"arducopter": 0, "companion": 0, "simhost": 0}
+        n = {"arducopter": 0, "companion": 0}
+        for pid in [proc.pid, *_children(proc.pid)]:
+            s = _sample(pid)
+            if s is None:
+                continue
+            cpu, r, group = s
+            group = "simhost" if pid == proc.pid else group
+            if group == "other":
+                continue
+            if pid in prev:
+                tot[group] += (cpu - prev[pid]) / dt * 100.0
+            prev[pid] = cpu
+            rss[group] += r
+            rss_one[group] = max(rss_one[group], r)
+            if group in n:
+                n[group] += 1
+        for g in tot:
+            cpu_pct[g].append(tot[g])
+            rss_peak[g] = max(rss_peak[g], rss[g])
+        for g in n:
+            counts[g] = max(counts[g], n[g])
+    stdout = proc.stdout.read() if proc.stdout else ""
+    wall = time.monotonic() - t0
+    print(f"mission exit code {proc.returncode}, wall {wall:.1f} s, out {out}")
+    print("mission:", stdout.strip().splitlines()[-1] if stdout.strip() else "(no output)")
+    for g in ("arducopter", "companion", "simhost"):
+        vals = [v for v in cpu_pct[g] if v > 0] or [0.0]
+        print(
+            f"{g:10s} x{counts.get(g, 1):<3d} CPU mean {sum(vals) / len(vals):6.1f} % peak "
+            f"{max(vals):6.1f} % of one core; RSS peak {rss_peak[g] / 2**20:7.1f} MiB in all, "
+            f"{rss_one[g] / 2**20:6.1f} MiB the largest one"
+        )
+    print("load average after:", " ".join(f"{x:.2f}" for x in os.getloadavg()))
+    return proc.returncode
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
