@@ -115,6 +115,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="refuse targets farther than this from the start point (m) [max(40, 0.4 |FY01 - "
         "FY00|): the planner's gate]",
     )
+    p.add_argument(
+        "--hold-trim",
+        action="store_true",
+        help="move the streamed target until the autopilot's own position estimate rests on the "
+        "intended point (real ArduCopter rests ~2 cm off; companion/hold_trim.py)",
+    )
     add_formation_arguments(p, radius_flags=("--formation-radius-m",))
     p.add_argument(
         "--altitude-m",
@@ -274,6 +280,7 @@ def config_from_args(a: argparse.Namespace) -> CompanionConfig:
         formation=formation,
         search=search,
         max_offset_m=a.max_offset_m,
+        hold_trim=a.hold_trim,
         altitude_m=a.altitude_m,
         min_altitude_m=a.min_altitude_m,
         signing_key=key,

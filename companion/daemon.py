@@ -109,6 +109,7 @@ class Companion(StatusReporter, VehicleWatch, FusedRounds):
             signing_key=cfg.signing_key,
             stream_rate_hz=cfg.stream_rate_hz,
             altitude=AltitudeRule(configured_m=cfg.altitude_m, min_altitude_m=cfg.min_altitude_m),
+            hold_trim=cfg.hold_trim,
         )
         self._stop = threading.Event()
         self._worker: threading.Thread | None = None
@@ -192,6 +193,7 @@ class Companion(StatusReporter, VehicleWatch, FusedRounds):
                 item = None
             try:
                 self._tick()
+                self.fc.trim_tick(self._ready)
                 if item is not None:
                     self._handle(item)
             except _Stop:

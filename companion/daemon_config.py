@@ -58,6 +58,7 @@ class CompanionConfig:
     formation: Formation = field(default_factory=Formation)
     search: SearchParams = field(default_factory=SearchParams)
     max_offset_m: float | None = None  # None: default_max_offset_m(formation)
+    hold_trim: bool = False  # trim the streamed target so the autopilot's estimate rests on it
     # the altitude to hold above the start; None: the announcement's, else the settled one
     altitude_m: float | None = None
     min_altitude_m: float = DEFAULT_MIN_ALTITUDE_M  # never a target below this above the start

@@ -16,6 +16,7 @@ LOCAL_POSITION_NED again (SET_MESSAGE_INTERVAL) when a ground station stopped or
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -24,6 +25,7 @@ from dataclasses import dataclass
 from companion.autopilot import AltitudeRule, ArduPilot, Autopilot, StreamWatch
 from companion.autopilot import autopilot_for_heartbeat as _autopilot_for_heartbeat
 from companion.autopilot.altitude import AltitudeRefused
+from companion.hold_trim import HoldTrim
 from companion.round_logic import RefusedTarget, local_xy_of_ned, target_ned
 from protocol.mavlink import MavlinkLink, VehicleState
 from protocol.mavlink.constants import (
@@ -58,8 +60,11 @@ class FlightController:
         altitude: AltitudeRule | None = None,
         position_interval_us: int = 100_000,
         clock: Callable[[], float] = time.monotonic,
+        hold_trim: bool = False,
     ) -> None:
         self.uav = uav
+        self.trim = HoldTrim() if hold_trim else None  # companion/hold_trim.py
+        self._intended: tuple[float, float, float] | None = None  # NED, without the trim
         self._fixed_autopilot = autopilot
         self._detected: Autopilot | None = None
         self.altitude = altitude if altitude is not None else AltitudeRule()
@@ -123,6 +128,10 @@ class FlightController:
             with self._lock:
                 self.streams.on_message(t)
                 self.altitude.on_position(t, float(msg.z), float(msg.vz))  # type: ignore[attr-defined]
+                if self.trim is not None:
+                    m = msg  # LOCAL_POSITION_NED: x north, y east
+                    speed = math.hypot(float(m.vx), float(m.vy))  # type: ignore[attr-defined]
+                    self.trim.observe(t, float(m.y), float(m.x), speed)  # type: ignore[attr-defined]
             with self._positions:
                 self._positions_seen += 1
                 self._positions.notify_all()
@@ -278,7 +287,33 @@ class FlightController:
         """
         n, e, d = target_ned(local_xy, down_m)
         self.gate(d, (n, e, d))
-        return self.link.send_position_target(n, e, d)
+        if self.trim is None:
+            return self.link.send_position_target(n, e, d)
+        wire = self.link.validate_target(n, e, d)  # the intended point, as the round knows it
+        self._intended = wire
+        self.trim.reset_window()
+        te, tn = self.trim.trim
+        self.link.send_position_target(wire[0] + tn, wire[1] + te, wire[2])
+        return wire
+
+    def trim_tick(self, ready: bool) -> None:
+        """One hold-trim step when due (``--hold-trim``; worker thread)."""
+        if self.trim is None or not ready:
+            return
+        if self._intended is None:
+            # No target sent yet: the vehicle holds its take-off point, its EKF origin (ArduCopter
+            # sets the origin where it boots; the mission places that at the drone's start).
+            hold = self.hold_altitude_m()
+            if hold is None:
+                return
+            self._intended = self.link.validate_target(0.0, 0.0, -hold)
+        with self._lock:
+            new = self.trim.step(self._clock(), (self._intended[1], self._intended[0]))
+        if new is None:
+            return
+        n, e, d = self._intended
+        self.link.send_position_target(n + new[1], e + new[0], d)
+        self.counters_extra["hold_trims"] = self.trim.steps
 
     @property
     def current_target(self) -> tuple[float, float, float] | None:

@@ -277,9 +277,13 @@ def run(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(f"[{time.monotonic() - t0:6.2f} s] {line}", flush=True)
 
+    if cfg.fleet.sitl is not None:  # SIGTERM tears down too: every ArduCopter ended by its pid
+        from simhost.sitl.process import terminate_as_interrupt
+
+        terminate_as_interrupt()
     try:
         rep = run_mission(cfg, progress)
-    except (MissionError, ValueError, OSError) as exc:
+    except (MissionError, ValueError, OSError, RuntimeError) as exc:
         print(f"emcon-simhost mission: {exc}", file=sys.stderr)
         return 1
     s = rep["summary"]

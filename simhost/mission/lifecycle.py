@@ -299,6 +299,7 @@ class Mission:
                 *(self.silent.companion_args(k) if self.silent is not None else ()),
                 *companion_noise_args(cfg),
                 *self.faults.companion_args(k),
+                *(cfg.fleet.sitl.companion_args() if cfg.fleet.sitl is not None else ()),
             ),
         )
 

@@ -26,6 +26,10 @@ class SitlConfig:
     defaults: Path | None = None
     boot_timeout_s: float = DEFAULT_BOOT_TIMEOUT_S
     origin: GeoOrigin = DEFAULT_GEO
+    hold_trim: bool = True  # companions trim their targets onto the EKF (companion/hold_trim.py)
+
+    def companion_args(self) -> tuple[str, ...]:
+        return ("--hold-trim",) if self.hold_trim else ()
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -34,6 +38,7 @@ class SitlConfig:
             "sitl_defaults": None if self.defaults is None else str(self.defaults),
             "sitl_boot_timeout_s": self.boot_timeout_s,
             "sitl_origin": [self.origin.lat_deg, self.origin.lon_deg, self.origin.alt_m],
+            "sitl_hold_trim": self.hold_trim,
         }
 
 
@@ -56,6 +61,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--sitl-defaults",
         metavar="FILE",
         help="SITL parameter defaults [copter.parm beside the binary, when present]",
+    )
+    g.add_argument(
+        "--sitl-no-hold-trim",
+        action="store_true",
+        help="companions send their targets untrimmed (ArduCopter then rests ~2 cm off them)",
     )
     g.add_argument(
         "--sitl-boot-timeout-s",
@@ -89,4 +99,10 @@ def from_args(args: argparse.Namespace) -> SitlConfig | None:
         boot = max(30.0, DEFAULT_BOOT_TIMEOUT_S / speedup)
     if not (math.isfinite(boot) and boot > 0):
         raise ValueError(f"--sitl-boot-timeout-s must be > 0, got {boot!r}")
-    return SitlConfig(binary=binary, speedup=speedup, defaults=defaults, boot_timeout_s=boot)
+    return SitlConfig(
+        binary=binary,
+        speedup=speedup,
+        defaults=defaults,
+        boot_timeout_s=boot,
+        hold_trim=not args.sitl_no_hold_trim,
+    )

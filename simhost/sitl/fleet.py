@@ -254,6 +254,11 @@ class SitlFleet:
         if not v.wait(at_altitude, max(0.0, climb_deadline - time.monotonic())):
             raise self._fail(k, f"not at {altitude_m:g} m after the takeoff")
         t["at_altitude_s"] = time.monotonic() - self._t_start
+        # from here on every GUIDED target is the companion's: their altitudes are the mission's
+        # (during the take-off ArduCopter reports its target with z = 0)
+        with v._cond:
+            v.targets_applied = 0
+            v.target_downs.clear()
 
     def _command(self, k: int, what: str, send: Any, deadline: float) -> None:
         """Send until accepted (ArduCopter refuses while a pre-arm check fails, e.g. right

@@ -26,6 +26,26 @@ SERIAL_OFFSETS = {0: 0, 1: 2, 2: 3}
 RC_IN_OFFSET = 4
 
 
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM when the simhost dies, however it dies (Linux
+    PR_SET_PDEATHSIG), so no ArduCopter outlives a killed mission."""
+    import ctypes
+
+    with contextlib.suppress(Exception):
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+
+
+def terminate_as_interrupt() -> None:
+    """Make SIGTERM (and SIGINT, even when inherited as ignored, e.g. from a background shell
+    job) raise KeyboardInterrupt in the main thread, so the mission's teardown runs."""
+
+    def handler(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    signal.signal(signal.SIGTERM, handler)
+    signal.signal(signal.SIGINT, handler)
+
+
 class SitlBinaryError(ValueError):
     """No usable ArduCopter SITL binary; the message names the path and what is wrong."""
 
@@ -130,6 +150,7 @@ class SitlProcess:
             stdout=self._console,
             stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,
+            preexec_fn=_die_with_parent,  # before exec: only prctl
         )
         return self.proc.pid
 

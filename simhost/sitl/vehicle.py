@@ -14,8 +14,9 @@ ground station's own link (SERIAL0, MAVLink 255/``gcs_compid_of(k)``):
   mission commands and checks; the truth altitude (SIM_STATE.alt above the ground it booted
   on) is :attr:`true_altitude_m`.
 * :meth:`wait_for_target`: the vehicle has applied the target (POSITION_TARGET_LOCAL_NED, the
-  GUIDED target ArduCopter reports, equals it to 1 mm) and is **settled** on it: by its EKF
-  within :data:`SETTLE_POS_M` horizontally and :data:`SETTLE_ALT_M` vertically, truly (SIM_STATE
+  GUIDED target ArduCopter reports, within :data:`TARGET_MATCH_M` of it: the companion's hold
+  trim may move the wire's) and is **settled** on it: by its EKF within :data:`SETTLE_POS_M` of
+  the requested target horizontally and :data:`SETTLE_ALT_M` vertically, truly (SIM_STATE
   velocity) slower than :data:`SETTLE_TRUE_SPEED_M_S` and by its EKF slower than
   :data:`SETTLE_EKF_SPEED_M_S`, all for :data:`SETTLE_DWELL_S` of simulated time. Measured on
   this build: after a move ArduCopter's EKF position rests 1.5-2.5 cm from the target and its EKF
@@ -62,7 +63,12 @@ SETTLE_ALT_M = 0.10
 SETTLE_TRUE_SPEED_M_S = 0.02
 SETTLE_EKF_SPEED_M_S = 0.04
 SETTLE_DWELL_S = 1.5  # simulated seconds (wall seconds x speedup)
-TARGET_MATCH_M = 1e-3
+#: the applied GUIDED target may differ from the requested one by the companion's hold trim
+#: (companion/hold_trim.py, at most 0.10 m)
+TARGET_MATCH_M = 0.12
+#: an applied target that moves less than this (a hold-trim step) does not restart the rest
+#: timer: the settle criterion is the EKF on the *requested* target
+TRIM_STEP_M = 0.03
 
 #: stream intervals asked on the ground station's link (simulated-time microseconds)
 STREAMS_US = {
@@ -197,21 +203,21 @@ class SitlVehicle:
             self.max_overshoot_move_m = length
 
     def _update_settled(self) -> None:
+        """Track since when the vehicle rests (truth and EKF slow) on its applied target."""
         tgt = self.applied_target_ned
         pos = self._ekf_ned
         if tgt is None or pos is None:
             self._settled_since = None
             return
-        horiz = math.hypot(pos[0] - tgt[0], pos[1] - tgt[1])
         speed = math.sqrt(sum(v * v for v in self._ekf_vel))
         tspeed = math.sqrt(sum(v * v for v in self._truth_vel))
         ok = (
-            horiz < SETTLE_POS_M
-            and abs(pos[2] - tgt[2]) < SETTLE_ALT_M
+            abs(pos[2] - tgt[2]) < SETTLE_ALT_M
             and speed < SETTLE_EKF_SPEED_M_S
             and not tspeed >= SETTLE_TRUE_SPEED_M_S  # nan (no SIM_STATE yet) passes
         )
-        if not ok or self._settled_target != tgt:
+        same = self._settled_target is not None and _dist3(self._settled_target, tgt) < TRIM_STEP_M
+        if not ok or not same:
             self._settled_target = tgt if ok else None
             self._settled_since = time.monotonic() if ok else None
 
@@ -271,6 +277,9 @@ class SitlVehicle:
         if applied is None or _dist3(applied, target) > TARGET_MATCH_M:
             return False
         if self._settled_since is None or self._settled_target is None:
+            return False
+        pos = self._ekf_ned
+        if pos is None or math.hypot(pos[0] - target[0], pos[1] - target[1]) >= SETTLE_POS_M:
             return False
         return (time.monotonic() - self._settled_since) * self.speedup >= SETTLE_DWELL_S
 
