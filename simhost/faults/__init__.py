@@ -158,7 +158,12 @@ def from_args(args: argparse.Namespace) -> tuple[Fault, ...]:
 
 def config_values(faults: tuple[Fault, ...]) -> dict[str, Any]:
     """The fault options as ``MissionConfig.to_dict()`` shows them (keyed by destination)."""
-    return {k.dest(): k.config_value([f for f in faults if type(f) is k]) for k in FAULTS}
+    return {
+        k.dest(): k.config_value([f for f in faults if type(f) is k])
+        for k in FAULTS
+        # SITL-only faults appear only when given: built-in missions keep the keys they had
+        if not getattr(k, "sitl_only", False) or any(type(f) is k for f in faults)
+    }
 
 
 def row_kinds() -> dict[str, tuple[type[Fault], RowKind]]:

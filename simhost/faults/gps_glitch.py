@@ -44,6 +44,7 @@ class GpsGlitch(Fault):
     metavar: ClassVar[str] = "K@ROUND:NORTH,EAST"
     help: ClassVar[str] = "SITL: vehicle K's GPS jumps NORTH,EAST metres before ROUND"
     repeatable: ClassVar[bool] = True
+    sitl_only: ClassVar[bool] = True  # config key only when given (simhost.faults.config_values)
     plan_key: ClassVar[str] = "gps_glitch"
     rows: ClassVar[dict[str, RowKind]] = {
         "gps_glitch": RowKind(

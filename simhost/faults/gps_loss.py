@@ -36,6 +36,7 @@ class GpsLoss(Fault):
     metavar: ClassVar[str] = "K@ROUND"
     help: ClassVar[str] = "SITL: vehicle K's GPS stops before ROUND (SIM_GPS1_ENABLE 0)"
     repeatable: ClassVar[bool] = True
+    sitl_only: ClassVar[bool] = True  # config key only when given (simhost.faults.config_values)
     plan_key: ClassVar[str] = "gps_loss"
     rows: ClassVar[dict[str, RowKind]] = {
         "gps_loss": RowKind(

@@ -38,6 +38,7 @@ class SitlWind(Fault):
     option: ClassVar[str] = "--sitl-wind"
     metavar: ClassVar[str] = "SPEED[:DIR[:TURB]]@ROUND"
     help: ClassVar[str] = "SITL: wind of SPEED m/s from DIR deg (turbulence TURB m/s) from ROUND"
+    sitl_only: ClassVar[bool] = True  # config key only when given (simhost.faults.config_values)
     plan_key: ClassVar[str] = "sitl_wind"
     rows: ClassVar[dict[str, RowKind]] = {
         "sitl_wind": RowKind("SITL wind (SIM_WIND_SPD/DIR/TURB)", final_as_undisturbed=False),
