@@ -23,10 +23,18 @@ import sys
 import time
 from pathlib import Path
 
-from simhost.reliability import full_cases, markdown_table, quick_cases, run_case, silent_cases
+from simhost.reliability import (
+    full_cases,
+    markdown_table,
+    quick_cases,
+    run_case,
+    silent_cases,
+    sitl_cases,
+)
 
 BEGIN, END = "<!-- campaign:begin -->", "<!-- campaign:end -->"
 SILENT_BEGIN, SILENT_END = "<!-- silent-campaign:begin -->", "<!-- silent-campaign:end -->"
+SITL_BEGIN, SITL_END = "<!-- sitl-campaign:begin -->", "<!-- sitl-campaign:end -->"
 
 
 def write_table(doc: Path, text: str, begin: str = BEGIN, end: str = END) -> None:
@@ -44,6 +52,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--silent", action="store_true", help="only the silent missions' timing faults (seed 3)"
     )
+    p.add_argument(
+        "--sitl",
+        metavar="BINARY",
+        help="only the faults on real ArduCopter SITL, flown by BINARY (docs/sitl.md)",
+    )
     p.add_argument("--seeds", default="3,1,6", help="seeds of the full campaign [3,1,6]")
     p.add_argument("--out", default="out/reliability", help="mission outputs [out/reliability]")
     p.add_argument("--doc", default="docs/reliability.md", help="document to write the table in")
@@ -53,6 +66,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.silent:
         seeds = (3,)  # the silent cases' drones and slots fit seed 3's schedule
         cases = silent_cases(seeds[0])
+    elif args.sitl:
+        seeds = (3,)
+        cases = sitl_cases(args.sitl, seeds[0])
     else:
         cases = quick_cases(seeds[0]) if args.quick else full_cases(seeds)
     out = Path(args.out)
@@ -71,7 +87,13 @@ def main(argv: list[str] | None = None) -> int:
     wall = time.monotonic() - t0
     table = markdown_table(rows, "half moves") if args.silent else markdown_table(rows)
     cmd = "scripts/reliability_campaign.py" + (
-        " --quick" if args.quick else " --silent" if args.silent else ""
+        " --quick"
+        if args.quick
+        else " --silent"
+        if args.silent
+        else " --sitl BINARY"
+        if args.sitl
+        else ""
     )
     stamp = (
         f"Made by `.venv/bin/python {cmd}` ({len(cases)} missions, {wall:.0f} s wall, "
@@ -80,11 +102,19 @@ def main(argv: list[str] | None = None) -> int:
     )
     text = f"{stamp}\n\n{table}"
     print(text)
-    name = "silent-campaign.json" if args.silent else "campaign.json"
+    name = (
+        "silent-campaign.json"
+        if args.silent
+        else "sitl-campaign.json"
+        if args.sitl
+        else "campaign.json"
+    )
     (out / name).write_text(json.dumps(rows, indent=1, default=str))
     if not args.no_write:
         if args.silent:
             write_table(Path(args.doc), text, SILENT_BEGIN, SILENT_END)
+        elif args.sitl:
+            write_table(Path(args.doc), text, SITL_BEGIN, SITL_END)
         else:
             write_table(Path(args.doc), text)
     return 0 if all(r["passed"] for r in rows) else 1

@@ -54,6 +54,8 @@ __all__ = [
     "quick_cases",
     "run_case",
     "silent_cases",
+    "sitl_cases",
+    "sitl_combined_case",
     "tlog_distinct_targets",
     "undisturbed_error_m",
 ]
@@ -235,6 +237,51 @@ def full_cases(seeds: tuple[int, ...] = (3, 1, 6)) -> list[Case]:
 
 
 # ---- running one case --------------------------------------------------------------------------
+
+
+def sitl_cases(binary: str, seed: int = 3, speedup: float = 3.0) -> list[Case]:
+    """The faults on real ArduCopter SITL (``--vehicles sitl``, docs/sitl.md): wind, a GPS
+    glitch, a GPS loss, a companion killed for good (what ArduCopter's GUID_TIMEOUT does with
+    a position target: nothing, it holds), RTL from the ground station. Six drones on a 40 m
+    circle from a random start, 6 rounds, at ``speedup``. ``tests/simulation/test_sitl_faults.py``
+    runs them."""
+    base = (
+        f"--vehicles sitl --sitl-binary {binary} --sitl-speedup {speedup:g} --seed {seed} "
+        "--formation circle:6:40 --start random:0.1:3 --rounds 6"
+    )
+    t = 300.0
+    return [
+        Case(
+            f"sitl-wind-s{seed}", tuple(f"{base} --sitl-wind 5:45:1@2".split()), ("sitl_wind",), t
+        ),
+        Case(
+            f"sitl-gps-glitch-s{seed}",
+            tuple(f"{base} --gps-glitch 3@2:2,1".split()),
+            ("gps_glitch",),
+            t,
+        ),
+        Case(f"sitl-gps-loss-s{seed}", tuple(f"{base} --gps-loss 4@2".split()), ("gps_loss",), t),
+        Case(
+            f"sitl-kill-s{seed}",
+            tuple(f"{base} --kill-companion 2@2".split()),
+            ("kill_never_back",),
+            t,
+        ),
+        Case(f"sitl-rtl-s{seed}", tuple(f"{base} --rtl 5@3".split()), ("rtl",), t),
+    ]
+
+
+def sitl_combined_case(binary: str, seed: int = 3, speedup: float = 3.0) -> Case:
+    """Every SITL fault in one mission (the test suite's budget: one fleet): wind from round 1,
+    FY03's GPS glitch before round 1, FY04's GPS lost before round 2, FY02's companion killed
+    before round 2, FY05 sent home before round 3; six drones, five rounds."""
+    args = (
+        f"--vehicles sitl --sitl-binary {binary} --sitl-speedup {speedup:g} --seed {seed} "
+        "--formation circle:6:40 --start random:0.1:3 --rounds 5 --sitl-wind 4:45:1@1 "
+        "--gps-glitch 3@1:2,1 --gps-loss 4@2 --kill-companion 2@2 --rtl 5@3"
+    )
+    rows = ("sitl_wind", "gps_glitch", "gps_loss", "kill_never_back", "rtl")
+    return Case(f"sitl-faults-s{seed}", tuple(args.split()), rows, 300.0)
 
 
 def run_case(case: Case, out: Path) -> CaseRun:

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from simhost.faults.base import Evidence, Fault, FaultContext, FaultSpecError, RowKind
-from simhost.faults.sitl_wind import SITL_FINAL_BOUND_M
+from simhost.faults.sitl_wind import SITL_FINAL_BOUND_M, flying_final_error_m
 from simhost.faults.spec import check_drone_round
 from simhost.sitl.geodesy import LOCATION_SCALING_FACTOR_INV, longitude_scale
 from simhost.sitl.params import need_sitl, set_params
@@ -111,8 +111,11 @@ class GpsGlitch(Fault):
         checks["the vehicle truly moved by about the jump"] = all(
             0.5 * j <= m <= 1.5 * j for m, j in zip(moved, jump, strict=True)
         )
-        final = rep["summary"]["final_max_error_m"]
-        checks[f"final true error <= {SITL_FINAL_BOUND_M} m"] = final <= SITL_FINAL_BOUND_M
+        finals = [flying_final_error_m(rep, e["uav"]) for e in evs]
+        final = max(finals) if finals else float("nan")
+        checks[f"the glitched vehicle back within {SITL_FINAL_BOUND_M} m"] = (
+            final <= SITL_FINAL_BOUND_M
+        )
         happened = "; ".join(
             f"FY{e['uav']:02d} GPS +{e['north_m']:g} m N, +{e['east_m']:g} m E before round "
             f"{e['round']}: truly moved {m:.2f} m; final {final:.3f} m"

@@ -28,6 +28,19 @@ _SPEC = re.compile(r"^([0-9.]+)(?::([0-9.]+))?(?::([0-9.]+))?@(\d+)$")
 SITL_FINAL_BOUND_M = 0.25
 
 
+def flying_final_error_m(rep: dict[str, Any], only: int | None = None) -> float:
+    """Final max true error of the drones still flying the formation (not sent home or landed
+    by a fault, companion not killed for good); of drone ``only`` alone when given."""
+    import numpy as np
+
+    live = np.asarray(rep["live_final_xy"], dtype=float)
+    des = np.asarray(rep["desired_xy"], dtype=float)
+    gone = {int(k) for k in (rep.get("altitude_exempt") or {})}
+    gone |= set((rep.get("faults") or {}).get("never_back") or [])
+    ids = [only] if only is not None else [k for k in range(len(des)) if k not in gone]
+    return float(max(np.hypot(*(live[k] - des[k])) for k in ids))
+
+
 @dataclass
 class SitlWind(Fault):
     speed_mps: float
@@ -84,7 +97,7 @@ class SitlWind(Fault):
         evs = run.fault_events("sitl_wind")
         ok = bool(evs) and all("error" not in c for e in evs for c in e["confirmed"].values())
         checks["every vehicle confirmed the wind parameters"] = ok
-        final = rep["summary"]["final_max_error_m"]
+        final = flying_final_error_m(rep)
         checks[f"final true error <= {SITL_FINAL_BOUND_M} m"] = final <= SITL_FINAL_BOUND_M
         s = rep.get("sitl_summary") or {}
         happened = "; ".join(

@@ -150,7 +150,11 @@ class SilentMission:
             "--timing",
             "slotted",
             "--move-model",
-            "instant" if self.m.cfg.fleet.dynamics == "instant" else "kinematic",
+            (
+                "instant"
+                if self.m.cfg.fleet.dynamics == "instant" and self.m.cfg.fleet.sitl is None
+                else "kinematic"  # real vehicles fly: their own limits in move_args
+            ),
             *self.move_args,
         ]
         if self.brief is not None:

@@ -84,6 +84,14 @@ def from_args(args: argparse.Namespace) -> SitlConfig | None:
             if getattr(args, opt, None) is not None:
                 raise ValueError(f"--{opt.replace('_', '-')} needs --vehicles sitl")
         return None
+    for opt in ("hover_error_m", "odometry_drift_m_per_round"):
+        if getattr(args, opt, 0.0):
+            raise ValueError(
+                f"--{opt.replace('_', '-')} models the built-in vehicles' hover: a SITL vehicle "
+                "hovers (and its EKF drifts) by itself"
+            )
+    if getattr(args, "dynamics", "instant") != "instant":
+        raise ValueError("--dynamics is the built-in vehicles' model: SITL flies ArduCopter's own")
     binary = resolve_binary(args.sitl_binary)
     speedup = float(args.sitl_speedup)
     if not (math.isfinite(speedup) and 0 < speedup <= 20):

@@ -58,7 +58,11 @@ EKF_UNINITIALIZED = 1024
 EKF_GPS_GLITCHING = 32768
 
 #: settle thresholds (see the module docstring and docs/sitl.md)
-SETTLE_POS_M = 0.03
+SETTLE_POS_M = 0.04
+#: or at rest this long (simulated seconds) within :data:`REST_POS_M`: ArduCopter's EKF may rest
+#: a few centimetres off for good (its velocity bias); the vehicle has stopped, the round goes on
+REST_LONG_S = 6.0
+REST_POS_M = 0.10
 SETTLE_ALT_M = 0.10
 SETTLE_TRUE_SPEED_M_S = 0.02
 SETTLE_EKF_SPEED_M_S = 0.04
@@ -279,9 +283,13 @@ class SitlVehicle:
         if self._settled_since is None or self._settled_target is None:
             return False
         pos = self._ekf_ned
-        if pos is None or math.hypot(pos[0] - target[0], pos[1] - target[1]) >= SETTLE_POS_M:
+        if pos is None:
             return False
-        return (time.monotonic() - self._settled_since) * self.speedup >= SETTLE_DWELL_S
+        off = math.hypot(pos[0] - target[0], pos[1] - target[1])
+        rest_s = (time.monotonic() - self._settled_since) * self.speedup
+        return (off < SETTLE_POS_M and rest_s >= SETTLE_DWELL_S) or (
+            off < REST_POS_M and rest_s >= REST_LONG_S
+        )
 
     def wait_for_target(self, target_ned: tuple[float, float, float], timeout_s: float) -> bool:
         """Applied and settled on ``target_ned`` (module docstring) within ``timeout_s``."""
