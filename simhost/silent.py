@@ -57,6 +57,8 @@ class SilentRounds:
         sleep: Callable[[float], None] = time.sleep,
         progress: Callable[[RoundResult], None] | None = None,
     ) -> None:
+        self.held_tol_m = HELD_TOL_M  # real vehicles (SITL) hover: simhost.sitl sets wider ones
+        self.at_target_tol_m = AT_TARGET_TOL_M
         if len(plans) != mission.n_slots:
             raise ValueError(f"{len(plans)} round plans for {mission.n_slots} slots")
         if not (math.isfinite(sense_period_s) and sense_period_s > 0):
@@ -154,7 +156,7 @@ class SilentRounds:
         half: list[int] = []
         for k in sorted(vehicles):
             moved = float(np.hypot(*(end_xy[k] - start_xy[k])))
-            if moved <= HELD_TOL_M:
+            if moved <= self.held_tol_m:
                 continue
             st = reports.get(k)
             if k in plan.emitters or st is None or st.state != "done" or st.target_ned is None:
@@ -163,7 +165,7 @@ class SilentRounds:
             target_xy = np.asarray(vehicles[k].origin_xy) + np.asarray(
                 local_xy_of_ned(tuple(st.target_ned))
             )
-            if float(np.hypot(*(end_xy[k] - target_xy))) > AT_TARGET_TOL_M:
+            if float(np.hypot(*(end_xy[k] - target_xy))) > self.at_target_tol_m:
                 half.append(k)
         res = self._result(r, reports, start_xy, end_xy, half)
         self.results.append(res)

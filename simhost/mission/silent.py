@@ -305,6 +305,10 @@ class SilentMission:
             events=m.events,
             progress=progress,
         )
+        if m.cfg.fleet.sitl is not None:  # real vehicles hover and are read on the 1e-7 grid
+            from simhost.sitl.vehicle import HALF_MOVE_TOL_M
+
+            self.rounds.held_tol_m = self.rounds.at_target_tol_m = HALF_MOVE_TOL_M
         results = self.rounds.run()
         m.results.extend(results)
         m.timings["rounds_s"] = time.monotonic() - t

@@ -70,6 +70,9 @@ SETTLE_DWELL_S = 1.5  # simulated seconds (wall seconds x speedup)
 #: the applied GUIDED target may differ from the requested one by the companion's hold trim
 #: (companion/hold_trim.py, at most 0.10 m)
 TARGET_MATCH_M = 0.12
+#: a silent slot's "did not move" / "at its reported target" on SITL (the built-in vehicles':
+#: 1e-6 / 1e-5 m): hover wander (±1-2 cm), EKF vs truth (up to 4 cm), the 1.1 cm truth grid
+HALF_MOVE_TOL_M = 0.10
 #: an applied target that moves less than this (a hold-trim step) does not restart the rest
 #: timer: the settle criterion is the EKF on the *requested* target
 TRIM_STEP_M = 0.03
