@@ -303,8 +303,11 @@ class FlightController:
         if self._intended is None:
             # No target sent yet: the vehicle holds its take-off point, its EKF origin (ArduCopter
             # sets the origin where it boots; the mission places that at the drone's start).
-            hold = self.hold_altitude_m()
-            if hold is None:
+            with self._lock:  # the mission's altitude (configured or announced), never the
+                # altitude it happened to settle at after the take-off
+                src = self.altitude.source
+                hold = self.altitude.hold_altitude_m()
+            if hold is None or src not in ("configured", "announced"):
                 return
             self._intended = self.link.validate_target(0.0, 0.0, -hold)
         with self._lock:

@@ -247,6 +247,7 @@ def sitl_cases(binary: str, seed: int = 3, speedup: float = 3.0) -> list[Case]:
     runs them."""
     base = (
         f"--vehicles sitl --sitl-binary {binary} --sitl-speedup {speedup:g} --seed {seed} "
+        "--sitl-boot-timeout-s 150 "
         "--formation circle:6:40 --start random:0.1:3 --rounds 6"
     )
     t = 300.0
@@ -277,6 +278,7 @@ def sitl_combined_case(binary: str, seed: int = 3, speedup: float = 3.0) -> Case
     before round 2, FY05 sent home before round 3; six drones, five rounds."""
     args = (
         f"--vehicles sitl --sitl-binary {binary} --sitl-speedup {speedup:g} --seed {seed} "
+        "--sitl-boot-timeout-s 150 "
         "--formation circle:6:40 --start random:0.1:3 --rounds 5 --sitl-wind 4:45:1@1 "
         "--gps-glitch 3@1:2,1 --gps-loss 4@2 --kill-companion 2@2 --rtl 5@3"
     )

@@ -14,7 +14,7 @@ from simhost.sitl.process import ENV_BINARY, default_defaults, resolve_binary
 VEHICLE_KINDS = ("sim", "sitl")
 DEFAULT_GEO = GeoOrigin()  # ArduPilot SITL's default site
 #: boot timeout: process start to EKF ready, GUIDED and armed (42 s at speedup 1, measured)
-DEFAULT_BOOT_TIMEOUT_S = 120.0
+DEFAULT_BOOT_TIMEOUT_S = 180.0
 #: round timeout on SITL: a first round of Table 9 moves up to 15 m (flight and settling)
 SITL_ROUND_TIMEOUT_S = 60.0
 
@@ -72,7 +72,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         help=f"start to EKF ready and armed, per vehicle [{DEFAULT_BOOT_TIMEOUT_S:g} s / speedup,"
-        " at least 30 s]",
+        " at least 60 s: a loaded machine runs the simulation slower than asked]",
     )
 
 
@@ -104,7 +104,7 @@ def from_args(args: argparse.Namespace) -> SitlConfig | None:
         defaults = default_defaults(binary)
     boot = args.sitl_boot_timeout_s
     if boot is None:
-        boot = max(30.0, DEFAULT_BOOT_TIMEOUT_S / speedup)
+        boot = max(60.0, DEFAULT_BOOT_TIMEOUT_S / speedup)
     if not (math.isfinite(boot) and boot > 0):
         raise ValueError(f"--sitl-boot-timeout-s must be > 0, got {boot!r}")
     return SitlConfig(

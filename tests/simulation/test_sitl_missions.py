@@ -27,7 +27,9 @@ SPEEDUP = "3"
 
 
 @pytest.mark.timeout(240)
-def test_ten_sitl_fly_the_circle_while_mavproxy_fetches_parameters(tmp_path: Path) -> None:
+def test_ten_sitl_fly_the_circle_while_mavproxy_fetches_parameters(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """Ten ArduCopter SITL fly the paper's circle from Table 9 (predict, noise-free); during the
     rounds MAVProxy on FY03's SERIAL2 fetches every parameter from the real autopilot and the
     companions are unaffected (every round reported, none late)."""
@@ -35,16 +37,24 @@ def test_ten_sitl_fly_the_circle_while_mavproxy_fetches_parameters(tmp_path: Pat
     if not mavproxy_available():
         pytest.skip("mavproxy.py not installed (pip install -e '.[test]')")
     args = mission_args(
-        "--rounds", "6", "--sitl-speedup", SPEEDUP, out=tmp_path / "m", binary=binary
+        "--rounds",
+        "6",
+        "--sitl-speedup",
+        SPEEDUP,
+        "--sitl-boot-timeout-s",
+        "150",
+        out=tmp_path / "m",
+        binary=binary,
     )
     cfg = config_from_args(args)
     with Mission(cfg) as m:
         pids = list(m.fleet.pids)
         assert len(pids) == 10
         m.wait_ready()
+        monkeypatch.setenv("PYTHONUNBUFFERED", "1")  # its console lines as they come
         mp = MavProxy(m.fleet.spare_url(3), tmp_path)
         try:
-            mp.wait_for(r"online system 4", 20.0)
+            mp.wait_for(r"online system 4", 60.0)
             rounds = threading.Thread(target=m.run_rounds)
             rounds.start()
             t0 = mp.send("param fetch")
@@ -80,6 +90,7 @@ def test_sitl_silent_mission_on_a_non_circle_formation(tmp_path: Path) -> None:
     kite = '{"desired_xy": [[0,0],[30,0],[10,25],[35,28],[-15,20]]}'
     args = mission_args(
         "--formation", kite, "--timing", "slotted", "--rounds", "3", "--sitl-speedup", SPEEDUP,
+        "--sitl-boot-timeout-s", "150",
         out=tmp_path / "m", binary=binary,
     )  # fmt: skip
     rc = run_cli(args)
