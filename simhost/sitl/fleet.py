@@ -38,7 +38,7 @@ from simhost.sitl.vehicle import STREAMS_US, SitlVehicle
 
 #: parameters set on every vehicle after boot (PARAM_SET on the ground station's link)
 DEFAULT_BOOT_TIMEOUT_S = 120.0
-TAKEOFF_TIMEOUT_S = 60.0  # simulated seconds to climb and settle (x 1/speedup on the wall)
+TAKEOFF_TIMEOUT_S = 90.0  # simulated seconds to climb and settle (x 1/speedup on the wall)
 
 
 class SitlNotReady(RuntimeError):
@@ -245,7 +245,7 @@ class SitlFleet:
         self._command(k, "arm", lambda: link.arm(timeout_s=2.0), deadline)
         t["armed_s"] = time.monotonic() - self._t_start
         self._command(k, "takeoff", lambda: link.takeoff(altitude_m, timeout_s=2.0), deadline)
-        climb_deadline = time.monotonic() + TAKEOFF_TIMEOUT_S / self.speedup + 10.0
+        climb_deadline = time.monotonic() + TAKEOFF_TIMEOUT_S / self.speedup + 30.0
 
         def at_altitude() -> bool:
             ned = v.ekf_local_ned
