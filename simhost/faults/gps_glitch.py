@@ -30,7 +30,8 @@ if TYPE_CHECKING:
     from simhost.mission.config import MissionConfig
 
 _SPEC = re.compile(r"^(\d+)@(\d+):(-?[0-9.]+),(-?[0-9.]+)$")
-SETTLE_WAIT_S = 8.0  # simulated seconds for the EKF to take the jump before the round
+SETTLE_WAIT_S = 30.0  # simulated seconds, at most, for the EKF to take the jump (and the
+# vehicle to fly it) before the round; 20 s of wall more on a loaded machine
 
 
 @dataclass
@@ -86,8 +87,15 @@ class GpsGlitch(Fault):
             )
         except RuntimeError as exc:
             conf, err = {}, str(exc)
-        # let the EKF take the jump (the vehicle flies to hold its target by it)
-        ctx.wait(lambda: False, SETTLE_WAIT_S / ctx.fleet.speedup)
+        # let the EKF take the jump: the vehicle flies to hold its target by it, truly moving
+        # the other way; wait until it moved most of the jump and rests
+        jump = float(np.hypot(self.north_m, self.east_m))
+
+        def flown() -> bool:
+            moved = float(np.hypot(*(v.position_xy - before)))
+            return moved >= 0.8 * jump and v.wait_for_target(v.applied_target_ned or (0, 0, 0), 0)
+
+        ctx.wait(flown, SETTLE_WAIT_S / ctx.fleet.speedup + 20.0)
         after = v.position_xy
         ctx.record(
             "gps_glitch",

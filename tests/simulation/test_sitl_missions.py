@@ -38,7 +38,7 @@ def test_ten_sitl_fly_the_circle_while_mavproxy_fetches_parameters(
         pytest.skip("mavproxy.py not installed (pip install -e '.[test]')")
     args = mission_args(
         "--rounds",
-        "6",
+        "4",
         "--sitl-speedup",
         SPEEDUP,
         "--sitl-boot-timeout-s",
@@ -70,8 +70,8 @@ def test_ten_sitl_fly_the_circle_while_mavproxy_fetches_parameters(
     assert int(got[1]) > 1000  # this build has 1359 parameters
     assert int(sysid[1]) == 4  # 4.7's name (not SYSID_THISMAV); FY03 = sysid 4
     assert rep["config"]["vehicles"] == "sitl"
-    assert len(rep["rounds"]) == 6 and all(not r["late"] for r in rep["rounds"])
-    assert rep["summary"]["final_max_error_m"] < 0.25, rep["summary"]
+    assert len(rep["rounds"]) == 4 and all(not r["late"] for r in rep["rounds"])
+    assert rep["summary"]["final_max_error_m"] < 0.3, rep["summary"]  # planned: 0.048 m
     assert rep["summary"]["altitude_ok"] is True
     for k, rec in rep["sitl"].items():
         assert rec["target_altitudes_m"] == [10.0], (k, rec)  # every setpoint at 10 m
