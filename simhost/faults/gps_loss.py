@@ -24,7 +24,12 @@ if TYPE_CHECKING:
     from simhost.evidence import CaseRun
     from simhost.mission.config import MissionConfig
 
-WATCH_S = 30.0  # simulated seconds to watch the EKF and the mode after the loss
+WATCH_S = 60.0  # simulated seconds to watch the EKF and the mode after the loss (measured:
+# "EKF variance", "EKF Failsafe: changed to LAND Mode" 43 s after SIM_GPS1_ENABLE 0)
+
+
+def _s(x: float | None) -> str:
+    return "-" if x is None else f"{x:.1f} s"
 
 
 @dataclass
@@ -71,13 +76,20 @@ class GpsLoss(Fault):
         except RuntimeError as exc:
             err = str(exc)
         speed = ctx.fleet.speedup
-        lost = ctx.wait(lambda: not v.ekf_ready(), WATCH_S / speed)
-        lost_s = (time.monotonic() - t0) * speed if lost else None
-        failsafe = ctx.wait(
-            lambda: link.state is not None and link.state.mode not in ("GUIDED",), WATCH_S / speed
-        )
+        lost_s: float | None = None
+        mode_s: float | None = None
+
+        def watch() -> bool:  # EKF without absolute position, and the failsafe's mode
+            nonlocal lost_s, mode_s
+            now = (time.monotonic() - t0) * speed
+            if lost_s is None and not v.ekf_ready():
+                lost_s = now
+            if mode_s is None and link.state is not None and link.state.mode != "GUIDED":
+                mode_s = now
+            return mode_s is not None
+
+        ctx.wait(watch, WATCH_S / speed + 30.0)  # a loaded machine runs the simulation slower
         mode = link.state.mode if link.state is not None else None
-        mode_s = (time.monotonic() - t0) * speed if failsafe else None
         saw, _saw_s, state, detail = wait_companion(
             ctx, self.uav, lambda s, _d: s == "failsafe", 5.0
         )
@@ -100,14 +112,15 @@ class GpsLoss(Fault):
     def evaluate(cls, row: str, run: CaseRun, checks: dict[str, bool]) -> Evidence:
         evs = run.fault_events("gps_loss")
         checks["SIM_GPS1_ENABLE 0 confirmed"] = bool(evs) and all(e["error"] is None for e in evs)
-        checks["EKF lost absolute position"] = all(
-            e["ekf_lost_abs_position_after_s"] is not None for e in evs
+        checks["EKF failsafe: the vehicle left GUIDED by itself"] = all(
+            e["mode"] not in (None, "GUIDED") for e in evs
         )
         checks["companion reported failsafe"] = all(e["companion_saw"] for e in evs)
         happened = "; ".join(
-            f"FY{e['uav']:02d} GPS off before round {e['round']}: EKF without absolute position "
-            f"after {e['ekf_lost_abs_position_after_s']} s (simulated), mode {e['mode']} after "
-            f"{e['mode_after_s']} s; companion {e['companion_state']}: {e['companion_detail']}"
+            f"FY{e['uav']:02d} GPS off before round {e['round']}: EKF flags without absolute "
+            f"position after {_s(e['ekf_lost_abs_position_after_s'])}, {e['mode']} after "
+            f"{_s(e['mode_after_s'])} (simulated; STATUSTEXT {'; '.join(e['statustext'][-2:])}); "
+            f"companion {e['companion_state']}: {e['companion_detail']}"
             for e in evs
         )
         return Evidence(happened, len(evs), 0)

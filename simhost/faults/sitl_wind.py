@@ -37,6 +37,8 @@ def flying_final_error_m(rep: dict[str, Any], only: int | None = None) -> float:
     des = np.asarray(rep["desired_xy"], dtype=float)
     gone = {int(k) for k in (rep.get("altitude_exempt") or {})}
     gone |= set((rep.get("faults") or {}).get("never_back") or [])
+    # and every drone another fault acted on (a glitched GPS, a killed companion)
+    gone |= {int(e["uav"]) for e in (rep.get("faults") or {}).get("events", []) if "uav" in e}
     ids = [only] if only is not None else [k for k in range(len(des)) if k not in gone]
     return float(max(np.hypot(*(live[k] - des[k])) for k in ids))
 
