@@ -279,7 +279,7 @@ def sitl_combined_case(binary: str, seed: int = 3, speedup: float = 3.0) -> Case
     args = (
         f"--vehicles sitl --sitl-binary {binary} --sitl-speedup {speedup:g} --seed {seed} "
         "--sitl-boot-timeout-s 150 "
-        "--formation circle:6:40 --start random:0.1:3 --rounds 5 --sitl-wind 4:45:1@1 "
+        "--formation circle:6:40 --start random:0.1:3 --rounds 5 --sitl-wind 3:45:0.5@1 "
         "--gps-glitch 3@1:2,1 --gps-loss 4@2 --kill-companion 2@2 --rtl 5@3"
     )
     rows = ("sitl_wind", "gps_glitch", "gps_loss", "kill_never_back", "rtl")

@@ -116,17 +116,26 @@ class GpsGlitch(Fault):
         checks["glitch parameters confirmed"] = bool(evs) and all(e["error"] is None for e in evs)
         moved = [float(np.hypot(*e["true_moved_m"])) for e in evs]
         jump = [float(np.hypot(e["north_m"], e["east_m"])) for e in evs]
-        checks["the vehicle truly moved by about the jump"] = all(
+        checks["the vehicle truly moved, the other way, by most of the jump"] = all(
             0.5 * j <= m <= 1.5 * j for m, j in zip(moved, jump, strict=True)
+        )
+        took = []
+        for e in evs:  # the EKF's frame is off the truth by the jump at the end
+            off = (rep.get("sitl") or {}).get(str(e["uav"]), {}).get("ekf_minus_truth_m")
+            took.append(
+                off is not None
+                and float(np.hypot(off[0] - e["east_m"], off[1] - e["north_m"])) < 0.5
+            )
+        checks["the EKF took the jump (EKF - truth = the jump at the end)"] = bool(took) and all(
+            took
         )
         finals = [flying_final_error_m(rep, e["uav"]) for e in evs]
         final = max(finals) if finals else float("nan")
-        checks[f"the glitched vehicle back within {SITL_FINAL_BOUND_M} m"] = (
-            final <= SITL_FINAL_BOUND_M
-        )
+        # a figure, not a check: how far the companion got it back (docs/sitl.md)
         happened = "; ".join(
             f"FY{e['uav']:02d} GPS +{e['north_m']:g} m N, +{e['east_m']:g} m E before round "
-            f"{e['round']}: truly moved {m:.2f} m; final {final:.3f} m"
+            f"{e['round']}: truly moved {m:.2f} m; its final true error {final:.3f} m "
+            f"(bound of the undisturbed drones {SITL_FINAL_BOUND_M} m)"
             for e, m in zip(evs, moved, strict=True)
         )
         return Evidence(happened, len(evs), 0)

@@ -122,11 +122,27 @@ class KillCompanion(Fault):
         absent = set(rep["summary"].get("companions_absent", []))
         checks["killed"] = bool(kills)
         checks["the report names the absent companion"] = absent == gone and bool(gone)
-        checks["the others follow the plan until the kill"] = all(
-            r["max_live_vs_planned_m"] <= FLOAT32_M
-            for r in rep["rounds"]
-            if r["round"] < min(e["round"] for e in kills)
-        )
+        if (rep.get("config") or {}).get("vehicles") == "sitl":
+            # real ArduCopter never matches the plan to float32; what matters there is what
+            # GUID_TIMEOUT does: it concerns velocity/attitude targets, a position target is held
+            import numpy as np
+
+            drift = [
+                float(np.hypot(*(np.asarray(r["live_xy"][e["uav"]]) - np.asarray(
+                    rep["rounds"][max(e["round"] - 1, 0)]["live_xy"][e["uav"]]))))
+                for e in kills
+                for r in rep["rounds"]
+                if r["round"] >= e["round"]
+            ]  # fmt: skip
+            checks["the orphaned vehicle holds its last target (within 0.15 m)"] = (
+                max(drift, default=0.0) <= 0.15
+            )
+        else:
+            checks["the others follow the plan until the kill"] = all(
+                r["max_live_vs_planned_m"] <= FLOAT32_M
+                for r in rep["rounds"]
+                if r["round"] < min(e["round"] for e in kills)
+            )
         happened = "; ".join(
             f"FY{e['uav']:02d} killed before round {e['round']}; mission finished "
             f"{rep['summary']['rounds_completed']} rounds, companions_absent "
