@@ -141,6 +141,7 @@ def config_from_args(a: argparse.Namespace) -> CompanionConfig:
         formation=formation,
         search=search,
         max_offset_m=a.max_offset_m,
+        hold_trim=a.hold_trim,
         altitude_m=a.altitude_m,
         min_altitude_m=a.min_altitude_m,
         signing_key=key,

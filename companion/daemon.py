@@ -87,6 +87,7 @@ class Companion:
             signing_key=cfg.signing_key,
             stream_rate_hz=cfg.stream_rate_hz,
             altitude=AltitudeRule(configured_m=cfg.altitude_m, min_altitude_m=cfg.min_altitude_m),
+            hold_trim=cfg.hold_trim,
         )
         self._stop = threading.Event()
         self._worker: threading.Thread | None = None
@@ -201,6 +202,7 @@ class Companion:
                 item = None
             try:
                 self.watch.tick()
+                self.fc.trim_tick(self.watch.ready)
                 if item is not None:
                     handle(item)
                 if slotted is not None:

@@ -78,6 +78,12 @@ def build_parser(prog: str = "emcon-companion") -> argparse.ArgumentParser:
         help="refuse targets farther than this from the start point (m) [max(40, 0.4 |FY01 - "
         "FY00|): the planner's gate]",
     )
+    p.add_argument(
+        "--hold-trim",
+        action="store_true",
+        help="move the streamed target until the autopilot's own position estimate rests on the "
+        "intended point (real ArduCopter rests ~2 cm off; companion/hold_trim.py)",
+    )
     add_formation_arguments(p, radius_flags=("--formation-radius-m",))
     p.add_argument(
         "--altitude-m",
