@@ -32,6 +32,7 @@ from protocol.mavlink.constants import (
     MSG_ID_LOCAL_POSITION_NED,
 )
 
+MSG_ID_HOME_POSITION = 242  # PX4: the ground's z in the local frame (the altitude rule)
 _EXT_STATE_INTERVAL_US = 1_000_000.0  # ask for EXTENDED_SYS_STATE at 1 Hz if none comes
 
 
@@ -130,6 +131,11 @@ class FlightController:
             with self._lock:
                 self._ext_state_seen = True
                 self.altitude.on_landed_state(int(msg.landed_state))  # type: ignore[attr-defined]
+        elif mid == MSG_ID_HOME_POSITION:
+            ap = self.autopilot
+            if ap is not None and ap.ground_from_home:
+                with self._lock:
+                    self.altitude.on_home(float(msg.z))  # type: ignore[attr-defined]
 
     def announce_altitude(self, altitude_m: float | None) -> str | None:
         """The round announcement's altitude (None: none given); the refusal reason, if any."""
@@ -142,6 +148,12 @@ class FlightController:
     def hold_altitude_m(self) -> float | None:
         with self._lock:
             return self.altitude.hold_altitude_m()
+
+    def hold_down_m(self) -> float | None:
+        """NED down of the hold altitude above the ground (None while it is not known)."""
+        with self._lock:
+            alt = self.altitude.hold_altitude_m()
+            return None if alt is None else self.altitude.down_of(alt)
 
     # ---- the stream watchdog (worker thread) ----------------------------------------------
     def watch_streams(self) -> str | None:
@@ -225,6 +237,8 @@ class FlightController:
             if self.altitude.readiness() is not None:
                 return False
             hold = self.altitude.hold_altitude_m()
+            if hold is not None:  # above the origin: the base class makes it down = -hold
+                hold -= self.altitude.ground_down_m
         target = ap.pre_offboard_target(st.position_ned, hold)
         if target is None:
             return False

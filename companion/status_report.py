@@ -45,8 +45,7 @@ class StatusReporter:
     @property
     def down_m(self) -> float | None:
         """The NED down of the hold altitude (None while it is not known)."""
-        alt = self.fc.hold_altitude_m()
-        return None if alt is None else -alt
+        return self.fc.hold_down_m()
 
     def _publish(self, **changes: Any) -> None:
         self._seq += 1

@@ -44,6 +44,7 @@ from simhost.mission import (
 from simhost.mission.resources import default_companion_timeout_s
 from simhost.planner.noise_cli import heading_drift_deg_per_snapshot
 from simhost.planner.starts import default_start_spec, start_positions
+from simhost.px4sitl import config as px4_config
 from simhost.report import report_passed
 from simhost.sensor import SNAPSHOT_INTERVAL_S
 from simhost.sitl import config as sitl_config
@@ -180,6 +181,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     faults.add_arguments(f)  # one option per fault kind (simhost/faults/)
     sitl_config.add_arguments(p)  # --vehicles sitl and its options (docs/sitl.md)
+    px4_config.add_arguments(p)  # --vehicles px4-sitl: --px4-dir, --px4-speed-factor
 
 
 def config_from_args(args: argparse.Namespace) -> MissionConfig:
@@ -208,6 +210,7 @@ def _config(args: argparse.Namespace, formation: Formation, start: str) -> Missi
     sitl = sitl_config.from_args(args)  # a missing or non-executable binary: exit 2, named
     if sitl is not None and args.autopilot != "ardupilot":
         raise ValueError("--vehicles sitl flies ArduCopter: --autopilot must be ardupilot")
+    sitl = sitl or px4_config.from_args(args)  # a missing PX4 folder: exit 2, named
     return MissionConfig(
         network=NetworkConfig(
             run=args.run,
@@ -317,4 +320,6 @@ def _round_timeout_s(args: argparse.Namespace) -> float:
         return float(args.round_timeout_s)
     if getattr(args, "vehicles", "sim") == "sitl":  # flights and settling on real ArduCopter
         return sitl_config.SITL_ROUND_TIMEOUT_S / max(1.0, args.sitl_speedup) + 10.0
+    if getattr(args, "vehicles", "sim") == px4_config.KIND:
+        return px4_config.PX4_ROUND_TIMEOUT_S / max(1.0, args.px4_speed_factor or 1.0) + 10.0
     return 600.0 if (args.explore == "probe" and args.dynamics == "kinematic") else 10.0

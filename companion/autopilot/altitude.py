@@ -12,6 +12,14 @@ The hold altitude (above the vehicle's start point, the local NED origin) is, fi
    reports ON_GROUND), so a companion started before takeoff waits through the climb instead of
    taking the altitude at the first armed+GUIDED it sees (the bug of 0-5 m holds).
 
+**The ground** (the vertical frame): every altitude here is above the ground, which is at NED
+down :attr:`AltitudeRule.ground_down_m` of the vehicle's local frame: 0 (ArduCopter: the local
+origin is home, on the ground) until :meth:`AltitudeRule.on_home` gives HOME_POSITION.z (PX4:
+the local origin is the EKF's, measured 1.8-2.2 m *below* the ground, and its height drifts;
+home is set at arming, on the ground). A hold of ``a`` m is NED down ``ground_down_m - a``
+(:meth:`AltitudeRule.down_of`); the companion's autopilot says whether it takes the ground from
+home (:attr:`companion.autopilot.base.Autopilot.ground_from_home`).
+
 Never a target below the floor (:attr:`AltitudeRule.min_altitude_m` above the start, default 2 m),
 nor while the vehicle reports anything but IN_AIR (on the ground, taking off, landing, or no
 EXTENDED_SYS_STATE yet): :meth:`AltitudeRule.readiness` says why not, :meth:`AltitudeRule.gate`
@@ -58,6 +66,7 @@ class AltitudeRule:
     landed_state: int | None = field(default=None, init=False)
     altitude_m: float | None = field(default=None, init=False)  # the vehicle's, last reported
     vz_mps: float | None = field(default=None, init=False)
+    ground_down_m: float = field(default=0.0, init=False)  # NED down of the ground (home)
     _still_since_s: float | None = field(default=None, init=False)
     _band: tuple[float, float] = field(default=(0.0, 0.0), init=False)
 
@@ -84,9 +93,19 @@ class AltitudeRule:
             self.settled_m = None  # a new flight settles again
             self._still_since_s = None
 
+    def on_home(self, down_m: float) -> None:
+        """HOME_POSITION.z: the ground's NED down in the local frame (PX4)."""
+        d = float(down_m)
+        if math.isfinite(d):
+            self.ground_down_m = d
+
+    def down_of(self, altitude_m: float) -> float:
+        """NED down of ``altitude_m`` above the ground."""
+        return self.ground_down_m - float(altitude_m)
+
     def on_position(self, t_s: float, down_m: float, vz_mps: float) -> None:
         """One LOCAL_POSITION_NED (``down_m`` = z, ``vz_mps`` = vz, both NED)."""
-        alt, vz = -float(down_m), float(vz_mps)
+        alt, vz = self.ground_down_m - float(down_m), float(vz_mps)
         if not (math.isfinite(alt) and math.isfinite(vz)):
             return
         self.altitude_m, self.vz_mps = alt, vz
@@ -163,7 +182,7 @@ class AltitudeRule:
         why = self.readiness()
         if why is not None:
             raise AltitudeRefused(why)
-        self._check_hold("target altitude", -float(down_m))
+        self._check_hold("target altitude", self.ground_down_m - float(down_m))
 
 
 __all__ = ["DEFAULT_MIN_ALTITUDE_M", "AltitudeRefused", "AltitudeRule"]

@@ -38,6 +38,9 @@ class Autopilot(ABC):
     #: True: stream a setpoint at the vehicle's position before the switch to the offboard mode
     #: (PX4 refuses OFFBOARD without a setpoint stream), see :meth:`pre_offboard_target`.
     streams_before_offboard: ClassVar[bool] = False
+    #: True: the ground is HOME_POSITION.z, not the local origin (PX4: its origin is the EKF's,
+    #: about 2 m below the ground), see :class:`~companion.autopilot.altitude.AltitudeRule`
+    ground_from_home: ClassVar[bool] = False
 
     # ---- modes --------------------------------------------------------------------------------
     def mode_number(self, name: str) -> int:

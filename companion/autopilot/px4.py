@@ -24,6 +24,8 @@ class PX4(Autopilot):
     streams_before_offboard: ClassVar[bool] = True
     # > 2 Hz is PX4's minimum; 10 Hz leaves room for a late packet or a busy host
     stream_rate_hz: ClassVar[float] = 10.0
+    # real PX4 (SIH, v1.15): the local origin is 1.8-2.2 m below the ground; home is on it
+    ground_from_home: ClassVar[bool] = True
 
     def mode_name(self, base_mode: int, custom_mode: int) -> str:
         return decode_mode_name(MAV_AUTOPILOT_PX4, base_mode, custom_mode)

@@ -109,7 +109,7 @@ class FleetConfig:
     @property
     def vehicles(self) -> str:
         """Which vehicles fly: ``sim`` (built-in) or ``sitl`` (real ArduCopter processes)."""
-        return "sim" if self.sitl is None else "sitl"
+        return "sim" if self.sitl is None else getattr(self.sitl, "kind", "sitl")
 
     def personality(self) -> Personality:
         """A new personality object of :attr:`autopilot` (ValueError naming the known ones)."""

@@ -206,10 +206,10 @@ class Mission:
 
         cfg, plan = self.cfg, self.plan
         assert plan is not None
-        if cfg.fleet.sitl is not None:  # real ArduCopter SITL processes (docs/sitl.md)
-            from simhost.sitl.mission import start_fleet
+        if cfg.fleet.sitl is not None:  # real ArduCopter or PX4 SITL processes (docs/sitl.md)
+            from simhost.sitl.backend import mission_hooks
 
-            self.fleet = start_fleet(self)
+            self.fleet = mission_hooks(cfg.fleet.sitl).start_fleet(self)
             return
         self.fleet = Fleet(
             plan.start_xy,
@@ -299,6 +299,7 @@ class Mission:
                 *(self.silent.companion_args(k) if self.silent is not None else ()),
                 *companion_noise_args(cfg),
                 *self.faults.companion_args(k),
+                *(getattr(self.fleet, "companion_args", lambda _k: ())(k)),  # PX4: altitude
             ),
         )
 
@@ -356,10 +357,10 @@ class Mission:
         t = time.monotonic()
         urls = {k: cfg.network.vehicle_url(k) for k in range(n)}
         personality = self.fleet.personality
-        if cfg.fleet.sitl is not None:  # real ArduCopter: streams, EKF, GUIDED, arm, takeoff
-            from simhost.sitl.mission import prepare_fleet
+        if cfg.fleet.sitl is not None:  # real autopilots: streams, EKF, mode, arm, takeoff
+            from simhost.sitl.backend import mission_hooks
 
-            prepare_fleet(self)
+            mission_hooks(cfg.fleet.sitl).prepare_fleet(self)
         else:
             conductor.prepare_vehicles(
                 urls,

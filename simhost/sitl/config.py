@@ -11,7 +11,7 @@ from typing import Any
 from simhost.sitl.geodesy import GeoOrigin
 from simhost.sitl.process import ENV_BINARY, default_defaults, resolve_binary
 
-VEHICLE_KINDS = ("sim", "sitl")
+VEHICLE_KINDS = ("sim", "sitl", "px4-sitl")
 DEFAULT_GEO = GeoOrigin()  # ArduPilot SITL's default site
 #: boot timeout: process start to EKF ready, GUIDED and armed (42 s at speedup 1, measured)
 DEFAULT_BOOT_TIMEOUT_S = 120.0
@@ -44,7 +44,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         choices=VEHICLE_KINDS,
         default="sim",
         help="sim: the built-in vehicle simulation (default); sitl: one real ArduCopter SITL "
-        "process per drone",
+        "process per drone; px4-sitl: one real PX4 SITL (SIH) process per drone",
     )
     g.add_argument(
         "--sitl-binary",

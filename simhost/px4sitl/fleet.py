@@ -1,0 +1,394 @@
+"""A fleet of real PX4 SITL (SIH) processes: one per drone, prepared as a PX4 ground station.
+
+:class:`Px4Fleet` is the ``px4-sitl`` :class:`~simhost.sitl.backend.VehicleBackend`:
+
+* :meth:`start`: claims free instance numbers (:func:`~simhost.px4sitl.process.claim_instances`:
+  unique on the machine, so missions and tests side by side never clash), starts one
+  ``bin/px4 -i N`` per drone in ``<out>/px4/FY0k/`` (nice 19), MAV_SYS_ID ``sysid_of(k)``, home
+  (SIH_LOC_LAT0/LON0) at the drone's formation start on the 1e-7 degree grid, and opens the
+  ground station link (UDP, ``18470 + N``) and the SIH truth link (``19410 + N``) of each.
+* :meth:`prepare`: on every vehicle at once, as a PX4 ground station does: global position and
+  home (HOME_POSITION), ``MIS_TAKEOFF_ALT`` = the mission altitude, arm (retried while a
+  preflight check refuses), NAV_TAKEOFF (home altitude + the mission altitude, AMSL), hover in
+  AUTO.LOITER at the altitude, then OFFBOARD once the companion's setpoints stream (PX4 refuses
+  OFFBOARD without them: retried while it answers TEMPORARILY_REJECTED / FAILED).
+* the companion of drone k is on its instance's onboard link: it listens on ``14540 + N``
+  (:meth:`companion_url`), PX4 on ``14580 + N``.
+* :meth:`close`: SIGTERM to every pid (in parallel), SIGKILL after 5 s, then each instance's
+  /tmp files (PX4's sock and lock, our claim). Idempotent.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+from collections.abc import Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from protocol.ids import GCS_SYSID, gcs_compid_of, sysid_of
+from simhost.px4sitl.geodesy import Px4Geo
+from simhost.px4sitl.process import (
+    DEFAULT_BOOT_TIMEOUT_S,
+    Px4Process,
+    Px4Spec,
+    claim_instances,
+    release_instance,
+)
+from simhost.px4sitl.vehicle import Px4Vehicle
+
+TAKEOFF_TIMEOUT_S = 90.0  # wall seconds from the takeoff command to the hover at the altitude
+MAV_CMD_NAV_TAKEOFF = 22
+MAV_RESULT_ACCEPTED = 0
+
+
+class Px4NotReady(RuntimeError):
+    """A PX4 vehicle was not ready in time (the message names it and its console tail)."""
+
+
+class Px4Fleet:
+    """See the module docstring."""
+
+    name = "px4-sitl"
+
+    def __init__(
+        self,
+        starts_xy: Sequence[Sequence[float]],
+        *,
+        px4_dir: Path,
+        out_dir: Path,
+        speed_factor: float = 1.0,
+        boot_timeout_s: float = DEFAULT_BOOT_TIMEOUT_S,
+        offboard_timeout_s: float = 60.0,
+        geo: Px4Geo | None = None,
+        tlog: Any = None,
+        signing_key: bytes | None = None,
+        instances: Sequence[int] | None = None,
+        nice: int = 19,
+    ) -> None:
+        from simhost.vehicle.px4 import PX4
+
+        self.geo = geo or Px4Geo()
+        self.px4_dir = Path(px4_dir)
+        self.out_dir = Path(out_dir)
+        self.speedup = float(speed_factor)
+        self.boot_timeout_s = float(boot_timeout_s)
+        self.offboard_timeout_s = float(offboard_timeout_s)
+        self.tlog = tlog
+        self.signing_key = signing_key  # PX4 SITL here runs unsigned (docs/sitl.md)
+        self.personality = PX4()
+        self.nice = nice
+        self.host = "127.0.0.1"
+        self.starts_xy = [np.asarray(xy, dtype=float) for xy in starts_xy]
+        self.origins_xy = [np.array(self.geo.snap(float(x), float(y))) for x, y in self.starts_xy]
+        self._given_instances = list(instances) if instances is not None else None
+        self.instances: list[int] = []
+        self.processes: list[Px4Process] = []
+        self.vehicles: list[Px4Vehicle] = []
+        self.links: dict[int, Any] = {}
+        self.truth_links: dict[int, Any] = {}
+        self.timings: dict[int, dict[str, float]] = {}
+        self.altitude_m: float | None = None
+        self._t_start: float | None = None
+        self._closed = False
+
+    # ---- ports and links -------------------------------------------------------------------
+    def ports(self, k: int) -> Any:
+        return self.processes[k].spec.ports
+
+    def companion_url(self, k: int) -> str:
+        """The onboard link of drone k's instance: PX4 sends to ``14540 + N`` (we listen)."""
+        return f"udpin:{self.host}:{self.ports(k).onboard_remote}"
+
+    def gcs_url(self, k: int) -> str:
+        return f"udpin:{self.host}:{self.ports(k).gcs_remote}"
+
+    def url(self, k: int) -> str:
+        return self.gcs_url(k)
+
+    def mavsdk_url(self, k: int) -> str:
+        """For a user's MAVSDK / QGroundControl: PX4's own GCS port of the instance (send to it)."""
+        return f"udpout://{self.host}:{self.ports(k).gcs_local}"
+
+    def companion_args(self, k: int) -> tuple[str, ...]:
+        """The companion's hold altitude: the mission's, above the ground (home)."""
+        return () if self.altitude_m is None else ("--altitude-m", repr(float(self.altitude_m)))
+
+    def boot_params(self) -> tuple[tuple[str, float], ...]:
+        """Parameters set at boot (before the commander starts): the takeoff altitude."""
+        if self.altitude_m is None:
+            return ()
+        return (("MIS_TAKEOFF_ALT", float(self.altitude_m)),)
+
+    def gcs_links(self) -> dict[int, Any]:
+        return dict(self.links)
+
+    def __len__(self) -> int:
+        return len(self.vehicles)
+
+    def __getitem__(self, k: int) -> Px4Vehicle:
+        return self.vehicles[k]
+
+    def __iter__(self) -> Iterator[Px4Vehicle]:
+        return iter(self.vehicles)
+
+    @property
+    def pids(self) -> list[int]:
+        return [p.pid for p in self.processes if p.pid is not None]
+
+    # ---- start -----------------------------------------------------------------------------
+    def start(self) -> None:
+        from protocol.mavlink import MavlinkLink
+
+        self._t_start = time.monotonic()
+        try:
+            n = len(self.starts_xy)
+            self.instances = self._given_instances or claim_instances(n)
+            for k, origin in enumerate(self.origins_xy):
+                lat, lon = self.geo.home_e7(float(origin[0]), float(origin[1]))
+                spec = Px4Spec(
+                    px4_dir=self.px4_dir,
+                    workdir=self.out_dir / f"FY{k:02d}",
+                    instance=self.instances[k],
+                    sysid=sysid_of(k),
+                    home_lat_e7=lat,
+                    home_lon_e7=lon,
+                    speed_factor=self.speedup,
+                    nice=self.nice,
+                    params=self.boot_params(),
+                )
+                proc = Px4Process(spec)
+                self.processes.append(proc)
+                proc.start()
+                self.timings[k] = {}
+            for k, origin in enumerate(self.origins_xy):
+                ports = self.ports(k)
+                link = MavlinkLink(
+                    f"udpin:{self.host}:{ports.gcs_remote}",
+                    source_system=GCS_SYSID,
+                    source_component=gcs_compid_of(k),
+                    target_system=sysid_of(k),
+                    is_gcs=True,
+                    position_interval_us=50_000,
+                    reconnect_delay_s=0.1,
+                )
+                truth = MavlinkLink(
+                    f"udpin:{self.host}:{ports.sih_remote}",
+                    source_system=GCS_SYSID,
+                    source_component=gcs_compid_of(k),
+                    target_system=sysid_of(k),
+                    is_gcs=True,
+                    heartbeat_rate_hz=0.0,
+                    request_streams=False,
+                )
+                self.vehicles.append(
+                    Px4Vehicle(
+                        k, origin, self.geo, link, truth=truth, speedup=self.speedup, tlog=self.tlog
+                    )
+                )
+                self.links[k] = link
+                self.truth_links[k] = truth
+                link.start()
+                truth.start()
+        except BaseException:
+            self.close()
+            raise
+
+    # ---- prepare ---------------------------------------------------------------------------
+    def prepare(self, altitude_m: float, *, events: Any = None, offboard: bool = True) -> None:
+        """Every vehicle at once: ready, armed, at ``altitude_m`` above home, then (``offboard``)
+        OFFBOARD once its companion streams."""
+        self.altitude_m = float(altitude_m)
+        errors: dict[int, BaseException] = {}
+
+        def one(k: int) -> None:
+            try:
+                self._prepare_one(k, altitude_m)
+                if offboard:
+                    self.offboard(k)
+                if events is not None:
+                    events.log("vehicle_ready", uav=k, altitude_m=altitude_m, **self.timings[k])
+            except BaseException as exc:
+                errors[k] = exc
+
+        with ThreadPoolExecutor(max_workers=max(1, len(self.vehicles))) as pool:
+            list(pool.map(one, range(len(self.vehicles))))
+        if errors:
+            k = min(errors)
+            others = sorted(set(errors) - {k})
+            more = f" (also not ready: {', '.join(f'FY{j:02d}' for j in others)})" if others else ""
+            raise Px4NotReady(f"{errors[k]}{more}") from errors[k]
+
+    def _fail(self, k: int, what: str) -> Px4NotReady:
+        v, p = self.vehicles[k], self.processes[k]
+        code = p.returncode()
+        state = f"exited with code {code}" if code is not None else f"pid {p.pid} running"
+        texts = "; ".join(list(v.statustext)[-3:])
+        return Px4NotReady(
+            f"PX4 vehicle FY{k:02d} (instance {p.spec.instance}) {what} (process {state}"
+            f"{', last STATUSTEXT: ' + texts if texts else ''}); console {p.console_path} ends:\n"
+            f"{p.console_tail()}"
+        )
+
+    def _prepare_one(self, k: int, altitude_m: float) -> None:
+        v, link, p = self.vehicles[k], self.links[k], self.processes[k]
+        assert self._t_start is not None
+        deadline = self._t_start + self.boot_timeout_s
+        t = self.timings[k]
+
+        def left() -> float:
+            return max(0.0, deadline - time.monotonic())
+
+        try:
+            link.wait_vehicle(left())
+        except TimeoutError:
+            raise self._fail(k, f"sent no HEARTBEAT within {self.boot_timeout_s:g} s") from None
+        t["heartbeat_s"] = time.monotonic() - self._t_start
+        if not v.wait(lambda: v.ready() or not p.running(), left()):
+            raise self._fail(k, f"without global position and home after {self.boot_timeout_s:g} s")
+        if not p.running():
+            raise self._fail(k, "exited before it was ready")
+        t["ready_s"] = time.monotonic() - self._t_start
+        self.set_param(k, "MIS_TAKEOFF_ALT", float(altitude_m))
+        self._command(k, "arm", lambda: link.arm(timeout_s=2.0), deadline)
+        t["armed_s"] = time.monotonic() - self._t_start
+        self._command(k, "takeoff", lambda: self._takeoff(k, altitude_m), deadline)
+        climb_deadline = time.monotonic() + TAKEOFF_TIMEOUT_S
+
+        def hovering() -> bool:
+            st = link.state
+            return (
+                st is not None
+                and st.mode == "AUTO.LOITER"
+                and abs(v.altitude_m - altitude_m) < 0.5
+                and v.landed_state == 2  # IN_AIR
+            )
+
+        if not v.wait(hovering, max(0.0, climb_deadline - time.monotonic())):
+            raise self._fail(
+                k, f"not hovering at {altitude_m:g} m after the takeoff (at {v.altitude_m:.2f} m)"
+            )
+        t["at_altitude_s"] = time.monotonic() - self._t_start
+
+    def _takeoff(self, k: int, altitude_m: float) -> int:
+        home_amsl = self._home_amsl_m(k)
+        nan = math.nan
+        return self.links[k].command_long(
+            MAV_CMD_NAV_TAKEOFF, 0, 0, 0, nan, nan, nan, home_amsl + altitude_m, timeout_s=2.0
+        )
+
+    def _home_amsl_m(self, k: int) -> float:
+        got: list[float] = []
+
+        def on(msg: Any) -> None:
+            if msg.get_msgId() == 242:
+                got.append(msg.altitude / 1000.0)
+
+        link = self.links[k]
+        link.add_listener(on)
+        deadline = time.monotonic() + 10.0
+        while not got and time.monotonic() < deadline:
+            with contextlib.suppress(TimeoutError):
+                link.command_long(410, timeout_s=1.0)  # MAV_CMD_GET_HOME_POSITION
+            time.sleep(0.2)
+        if not got:
+            raise TimeoutError("no HOME_POSITION altitude")
+        return got[-1]
+
+    def offboard(self, k: int, timeout_s: float | None = None) -> None:
+        """Switch drone k to OFFBOARD, retried while PX4 refuses (no setpoint stream yet)."""
+        v, link = self.vehicles[k], self.links[k]
+        main, _ = self.personality.mode_params("OFFBOARD")
+        deadline = time.monotonic() + (timeout_s or self.offboard_timeout_s)
+        last: object = None
+        while time.monotonic() < deadline:
+            try:
+                last = link.set_custom_mode(main, timeout_s=2.0)
+            except TimeoutError as exc:
+                last = exc
+            if last == MAV_RESULT_ACCEPTED and v.wait(
+                lambda: link.state is not None and link.state.mode == "OFFBOARD", 3.0
+            ):
+                if self._t_start is not None:
+                    self.timings[k]["offboard_s"] = time.monotonic() - self._t_start
+                return
+            time.sleep(0.5)
+        raise self._fail(k, f"refused OFFBOARD (last answer {last}; is its companion streaming?)")
+
+    def set_mode(self, k: int, mode: str, timeout_s: float = 2.0) -> int:
+        """A ground station's mode change (``AUTO.LOITER`` = HOLD, ``AUTO.RTL``, ``OFFBOARD``)."""
+        main, sub = self.personality.mode_params(mode)
+        return self.links[k].set_custom_mode(main, sub, timeout_s=timeout_s)
+
+    def _command(self, k: int, what: str, send: Any, deadline: float) -> None:
+        last: object = None
+        while True:
+            try:
+                last = send()
+                if last == MAV_RESULT_ACCEPTED:
+                    return
+            except TimeoutError as exc:
+                last = exc
+            if time.monotonic() > deadline or not self.processes[k].running():
+                raise self._fail(k, f"refused {what} (last answer {last})")
+            time.sleep(1.0)
+
+    def set_param(self, k: int, name: str, value: float, param_type: int = 9) -> None:
+        """PARAM_SET on the ground station's link (9 REAL32, 6 INT32), sent twice (UDP)."""
+        link = self.links[k]
+        pkt = link.encoder.pack(
+            "param_set", sysid_of(k), 1, name.encode(), float(value), param_type
+        )
+        for _ in range(2):
+            link.send_bytes(pkt)
+
+    # ---- the report ------------------------------------------------------------------------
+    def records(self) -> dict[str, dict[str, Any]]:
+        out: dict[str, dict[str, Any]] = {}
+        for v in self.vehicles:
+            p = self.processes[v.drone_id]
+            rec = {
+                "pid": p.pid,
+                "instance": p.spec.instance,
+                "workdir": str(p.spec.workdir),
+                **{k: round(s, 3) for k, s in self.timings.get(v.drone_id, {}).items()},
+                **v.record(),
+            }
+            if "at_altitude_s" in rec:
+                rec["start_to_ready_s"] = rec["at_altitude_s"]
+            out[str(v.drone_id)] = rec
+        return out
+
+    def truth_xy(self) -> np.ndarray:
+        return np.stack([v.position_xy for v in self.vehicles])
+
+    # ---- close -----------------------------------------------------------------------------
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        for link in [*self.links.values(), *self.truth_links.values()]:
+            with contextlib.suppress(Exception):
+                link.close()
+        for p in self.processes:  # SIGTERM all first: they exit in parallel
+            p.terminate()
+        for p in self.processes:
+            p.stop()
+        started = {p.spec.instance for p in self.processes}
+        for n in self.instances:  # claimed but never started (a failure half-way)
+            if n not in started:
+                release_instance(n)
+
+    def __enter__(self) -> Px4Fleet:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+__all__ = ["Px4Fleet", "Px4NotReady"]
