@@ -281,6 +281,11 @@ def run(args: argparse.Namespace) -> int:
             print(f"[{time.monotonic() - t0:6.2f} s] {line}", flush=True)
 
     try:
+        px4_config.isolate(args)  # --px4-netns: a private network namespace (docs/sitl.md)
+    except OSError as exc:
+        print(f"emcon-simhost mission: --px4-netns: {exc}", file=sys.stderr)
+        return 2
+    try:
         rep = run_mission(cfg, progress)
     except (MissionError, ValueError, OSError) as exc:
         print(f"emcon-simhost mission: {exc}", file=sys.stderr)

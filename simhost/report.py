@@ -131,12 +131,13 @@ def altitude_check(report: Mapping[str, Any]) -> dict[str, Any]:
                 worst = (err, int(r["round"]), k, float(a))
     if worst is None:
         return {"max_altitude_error_m": None, "altitude_ok": None, "altitude_problem": None}
-    ok = worst[0] <= ALTITUDE_TOLERANCE_M
+    tol = float(report.get("altitude_tolerance_m", ALTITUDE_TOLERANCE_M))  # PX4: GPS grade
+    ok = worst[0] <= tol
     problem = None
     if not ok:
         problem = (
             f"wrong altitude: FY{worst[2]:02d} at {worst[3]:.3f} m after round {worst[1]}, "
-            f"the mission altitude is {float(target):g} m (tolerance {ALTITUDE_TOLERANCE_M:g} m)"
+            f"the mission altitude is {float(target):g} m (tolerance {tol:g} m)"
         )
     return {"max_altitude_error_m": worst[0], "altitude_ok": ok, "altitude_problem": problem}
 

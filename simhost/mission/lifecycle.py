@@ -474,6 +474,8 @@ class Mission:
             from simhost.sitl.report import add_sitl_report
 
             add_sitl_report(rep, self._final["sitl"], self.cfg)
+            if hasattr(self.fleet, "add_to_report"):  # PX4 SITL: its summary and tolerance
+                self.fleet.add_to_report(rep)
         if self.silent is not None:
             self.silent.add_to_report(rep)
         self.timings["report_s"] = time.monotonic() - t

@@ -52,6 +52,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument("--px4-speed-factor", type=float, default=None, help="PX4_SIM_SPEED_FACTOR [1]")
     g.add_argument(
+        "--px4-netns",
+        action="store_true",
+        default=None,
+        help="run the mission in a private network namespace (root; PX4 listens on every "
+        "interface, docs/sitl.md)",
+    )
+    g.add_argument(
         "--px4-boot-timeout-s",
         type=float,
         default=None,
@@ -59,11 +66,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
+def isolate(args: argparse.Namespace) -> None:
+    """``--px4-netns``: this process into a private network namespace, before anything starts
+    (OSError naming why not)."""
+    if getattr(args, "px4_netns", None):
+        from simhost.px4sitl.netns import enter_private_netns
+
+        enter_private_netns()
+
+
 def from_args(args: argparse.Namespace) -> Px4SitlConfig | None:
     """None unless ``--vehicles px4-sitl``; a :class:`~simhost.px4sitl.process.Px4DirError` (a
     ValueError naming the folder) when the PX4 folder is missing or incomplete."""
     if getattr(args, "vehicles", "sim") != KIND:
-        for opt in ("px4_dir", "px4_speed_factor", "px4_boot_timeout_s"):
+        for opt in ("px4_dir", "px4_speed_factor", "px4_boot_timeout_s", "px4_netns"):
             if getattr(args, opt, None) is not None:
                 raise ValueError(f"--{opt.replace('_', '-')} needs --vehicles {KIND}")
         return None

@@ -39,11 +39,17 @@ from simhost.px4sitl.process import (
     claim_instances,
     release_instance,
 )
+from simhost.px4sitl.tap import OnboardTap
 from simhost.px4sitl.vehicle import Px4Vehicle
 
 TAKEOFF_TIMEOUT_S = 90.0  # wall seconds from the takeoff command to the hover at the altitude
 MAV_CMD_NAV_TAKEOFF = 22
 MAV_RESULT_ACCEPTED = 0
+#: the report's altitude check on PX4: its EKF altitude wanders at GPS grade (0.32 m measured
+#: after the rounds of a 5-drone mission; docs/sitl.md), not ArduCopter's centimetres
+PX4_ALTITUDE_TOLERANCE_M = 0.6
+#: the hold after the last round over which the hover wander is measured (truth, 10 Hz)
+HOVER_MEASURE_S = 10.0
 
 
 class Px4NotReady(RuntimeError):
@@ -91,6 +97,9 @@ class Px4Fleet:
         self.vehicles: list[Px4Vehicle] = []
         self.links: dict[int, Any] = {}
         self.truth_links: dict[int, Any] = {}
+        #: the onboard relays (OnboardTap), by drone: ``inbound_filter`` like the built-in
+        #: vehicle servers', so ``--setpoint-loss`` cuts a real PX4's setpoints
+        self.servers: dict[int, Any] = {}
         self.timings: dict[int, dict[str, float]] = {}
         self.altitude_m: float | None = None
         self._t_start: float | None = None
@@ -101,7 +110,11 @@ class Px4Fleet:
         return self.processes[k].spec.ports
 
     def companion_url(self, k: int) -> str:
-        """The onboard link of drone k's instance: PX4 sends to ``14540 + N`` (we listen)."""
+        """The onboard link of drone k's instance (PX4 listens on ``14580 + N``, sends to
+        ``14540 + N``) through its relay (:mod:`simhost.px4sitl.tap`: counted, recorded, cut by
+        ``--setpoint-loss``); without the relay, ``udpin`` on ``14540 + N`` itself."""
+        if k in self.servers:
+            return f"udpout:{self.host}:{self.servers[k].port}"
         return f"udpin:{self.host}:{self.ports(k).onboard_remote}"
 
     def gcs_url(self, k: int) -> str:
@@ -194,6 +207,10 @@ class Px4Fleet:
                 self.truth_links[k] = truth
                 link.start()
                 truth.start()
+                tap = OnboardTap(ports.onboard_local, ports.onboard_remote, tlog=self.tlog)
+                self.servers[k] = tap
+                tap.start()
+                self.vehicles[k].counters_from = tap.counters
         except BaseException:
             self.close()
             raise
@@ -363,6 +380,50 @@ class Px4Fleet:
             out[str(v.drone_id)] = rec
         return out
 
+    def measure_hover(self, duration_s: float = 10.0) -> float:
+        """Every vehicle's truth sampled at 10 Hz for ``duration_s`` while it holds its last
+        target: each one's wander (largest distance from the mean of its samples) goes in its
+        record; returns the largest."""
+        samples: dict[int, np.ndarray] = {}
+
+        def one(k: int) -> None:
+            samples[k] = self.vehicles[k].truth_samples(duration_s)
+
+        with ThreadPoolExecutor(max_workers=max(1, len(self.vehicles))) as pool:
+            list(pool.map(one, range(len(self.vehicles))))
+        worst = 0.0
+        for k, s in samples.items():
+            s = s[np.all(np.isfinite(s), axis=1)]
+            w = float(np.max(np.hypot(*(s - s.mean(axis=0)).T))) if len(s) else math.nan
+            self.vehicles[k].hover_wander_m = w
+            worst = max(worst, w) if math.isfinite(w) else worst
+        self.hover_wander_m = worst
+        return worst
+
+    def add_to_report(self, rep: dict[str, Any]) -> None:
+        """The PX4 summary (hover wander, setpoint and true altitudes) and PX4's altitude
+        tolerance (GPS grade: the EKF's own altitude wanders, :data:`PX4_ALTITUDE_TOLERANCE_M`),
+        the report's altitude check done again with it."""
+        from simhost.report import altitude_check
+
+        recs = list(rep.get("sitl", {}).values())
+        rep["altitude_tolerance_m"] = PX4_ALTITUDE_TOLERANCE_M
+        rep["summary"].update(altitude_check(rep))
+        alts = sorted({a for r in recs for a in r.get("target_altitudes_m", [])})
+        final = rep["summary"].get("final_max_error_m")
+        wander = getattr(self, "hover_wander_m", None)
+        rep["px4_summary"] = {
+            "instances": list(self.instances),
+            "hover_wander_m": wander,
+            "final_max_error_m": final,
+            "final_error_over_wander": (final / wander) if final and wander else None,
+            "setpoint_altitudes_m": alts,
+            "setpoints_at_mission_altitude": bool(alts)
+            and all(abs(a - float(self.altitude_m or 0)) < 1e-3 for a in alts),
+            "true_altitudes_m": [r.get("true_altitude_m") for r in recs],
+            "home_down_m": [r.get("home_down_m") for r in recs],
+        }
+
     def truth_xy(self) -> np.ndarray:
         return np.stack([v.position_xy for v in self.vehicles])
 
@@ -371,7 +432,7 @@ class Px4Fleet:
         if self._closed:
             return
         self._closed = True
-        for link in [*self.links.values(), *self.truth_links.values()]:
+        for link in [*self.links.values(), *self.truth_links.values(), *self.servers.values()]:
             with contextlib.suppress(Exception):
                 link.close()
         for p in self.processes:  # SIGTERM all first: they exit in parallel

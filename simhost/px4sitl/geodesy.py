@@ -17,8 +17,8 @@ import math
 from dataclasses import dataclass
 
 PX4_EARTH_RADIUS_M = 6_371_000.0
-#: PX4 SIH's default site (SIH_LOC_LAT0/LON0/H0 defaults), degrees and metres AMSL
-PX4_DEFAULT_SITE = (47.397742, 8.545594, 489.4)
+#: PX4 SIH's default site (SIH_LOC_LAT0/LON0/H0 defaults of v1.15, etc/extras/parameters.json)
+PX4_DEFAULT_SITE = (45.467116, -73.757837, 32.34)
 M_PER_E7 = PX4_EARTH_RADIUS_M * math.radians(1e-7)
 
 

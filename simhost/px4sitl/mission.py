@@ -51,6 +51,18 @@ def start_fleet(m: Mission) -> Px4Fleet:
     return fleet
 
 
+def _hold_after_rounds(m: Mission) -> None:
+    """After every round ran: the hover wander of the final hold (truth, 10 s)."""
+    from simhost.px4sitl.fleet import HOVER_MEASURE_S
+
+    if m.plan is None or len(m.results) < len(m.plan.schedule):
+        return
+    if getattr(m.fleet, "hover_wander_m", None) is not None:  # measured already (a test)
+        return
+    w = m.fleet.measure_hover(HOVER_MEASURE_S)
+    m.say(f"hover wander over a {HOVER_MEASURE_S:g} s hold (truth): {w:.3f} m")
+
+
 def prepare_fleet(m: Mission) -> None:
     fleet, conductor, cfg = m.fleet, m.conductor, m.cfg
     assert conductor is not None
@@ -58,6 +70,7 @@ def prepare_fleet(m: Mission) -> None:
     fleet.prepare(cfg.fleet.altitude_m, events=m.events)
     conductor.adopt_links(fleet.gcs_links(), altitude_m=cfg.fleet.altitude_m)
     m.timings["prepare_vehicles_s"] = time.monotonic() - t
+    m._stack.callback(lambda: _hold_after_rounds(m))  # first of the teardown
     m.timings["sitl_start_to_ready_s"] = max(
         r.get("offboard_s", r.get("at_altitude_s", 0.0)) for r in fleet.timings.values()
     )

@@ -39,11 +39,15 @@ MSG_HIL_STATE_QUATERNION = 115
 MSG_HOME_POSITION = 242
 MSG_GLOBAL_POSITION_INT = 33
 MSG_HEARTBEAT = 0
+MSG_POSITION_TARGET_LOCAL_NED = 85
 
-PX4_SETTLE_POS_M = 0.25
+#: measured (6 vehicles, load 45 on 2 cores): after a 4.4 m move the EKF position is within
+#: 0.28 m of the target after 4.7 s and then wanders 0.02-0.45 m about it at 0.1-0.33 m/s (EKF
+#: speed) for as long as it holds: a 0.25 m / 0.3 m/s criterion took 34 s to fire once
+PX4_SETTLE_POS_M = 0.5
 PX4_SETTLE_ALT_M = 0.5
-PX4_SETTLE_EKF_SPEED_M_S = 0.3
-PX4_SETTLE_TRUE_SPEED_M_S = 0.5
+PX4_SETTLE_EKF_SPEED_M_S = 0.5
+PX4_SETTLE_TRUE_SPEED_M_S = 0.6
 PX4_SETTLE_DWELL_S = 1.0
 
 
@@ -90,10 +94,12 @@ class Px4Vehicle(SitlVehicle):
         self._count("hil_state_quaternion")
 
     def _on_message(self, msg: Any) -> None:
+        mid = msg.get_msgId()
+        if mid == MSG_POSITION_TARGET_LOCAL_NED and self.mode != "OFFBOARD":
+            return  # the takeoff's own setpoints: not the companion's targets
         super()._on_message(msg)
         if msg.get_srcSystem() != self.drone_id + 1 or msg.get_srcComponent() != 1:
             return
-        mid = msg.get_msgId()
         if mid == MSG_HOME_POSITION:
             with self._cond:
                 self.home_down_m = float(msg.z)
@@ -114,6 +120,18 @@ class Px4Vehicle(SitlVehicle):
                     self._cond.notify_all()
 
     # ---- what the conductor and the mission read -------------------------------------------
+    @property
+    def position_ned(self) -> np.ndarray:
+        """The EKF's local NED (NaN before the first LOCAL_POSITION_NED): what the faults compare
+        before and after (the built-in vehicles' name)."""
+        ned = self.ekf_local_ned
+        return np.full(3, np.nan) if ned is None else np.array(ned, dtype=float)
+
+    def set_hold_error(self, *_offsets: Any) -> None:
+        """The built-in vehicles' artificial hover error (``--hover-error-m``): a real PX4
+        wanders by itself, so nothing is added (the option still tells the companions' fused
+        estimator the hover std it should assume)."""
+
     def ready(self) -> bool:
         """Global position and home known (what a PX4 ground station waits for)."""
         return self.global_position_seen and self.home_down_m is not None
@@ -159,6 +177,15 @@ class Px4Vehicle(SitlVehicle):
             return False
         return (time.monotonic() - self._settled_since) * self.speedup >= PX4_SETTLE_DWELL_S
 
+    def truth_samples(self, duration_s: float, rate_hz: float = 10.0) -> np.ndarray:
+        """Truth positions (formation frame) sampled for ``duration_s`` wall seconds."""
+        out = []
+        end = time.monotonic() + duration_s
+        while time.monotonic() < end:
+            out.append(self.position_xy)
+            time.sleep(1.0 / rate_hz)
+        return np.array(out)
+
     def record(self) -> dict[str, Any]:
         rec = super().record()
         g = self.ground_down_m
@@ -166,4 +193,5 @@ class Px4Vehicle(SitlVehicle):
         rec["home_down_m"] = self.home_down_m
         rec["truth_messages"] = self.truth_messages
         rec["modes"] = [m for _, m in self.mode_changes]
+        rec["hover_wander_m"] = getattr(self, "hover_wander_m", None)
         return rec
