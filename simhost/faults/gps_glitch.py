@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from simhost.faults.base import Evidence, Fault, FaultContext, FaultSpecError, RowKind
-from simhost.faults.sitl_wind import SITL_FINAL_BOUND_M
+from simhost.faults.sitl_wind import SITL_FINAL_BOUND_M, flying_final_error_m
 from simhost.faults.spec import check_drone_round
 from simhost.sitl.geodesy import LOCATION_SCALING_FACTOR_INV, longitude_scale
 from simhost.sitl.params import need_sitl, set_params
@@ -30,7 +30,8 @@ if TYPE_CHECKING:
     from simhost.mission.config import MissionConfig
 
 _SPEC = re.compile(r"^(\d+)@(\d+):(-?[0-9.]+),(-?[0-9.]+)$")
-SETTLE_WAIT_S = 8.0  # simulated seconds for the EKF to take the jump before the round
+SETTLE_WAIT_S = 30.0  # simulated seconds, at most, for the EKF to take the jump (and the
+# vehicle to fly it) before the round; 20 s of wall more on a loaded machine
 
 
 @dataclass
@@ -44,6 +45,7 @@ class GpsGlitch(Fault):
     metavar: ClassVar[str] = "K@ROUND:NORTH,EAST"
     help: ClassVar[str] = "SITL: vehicle K's GPS jumps NORTH,EAST metres before ROUND"
     repeatable: ClassVar[bool] = True
+    sitl_only: ClassVar[bool] = True  # config key only when given (simhost.faults.config_values)
     plan_key: ClassVar[str] = "gps_glitch"
     rows: ClassVar[dict[str, RowKind]] = {
         "gps_glitch": RowKind(
@@ -85,8 +87,15 @@ class GpsGlitch(Fault):
             )
         except RuntimeError as exc:
             conf, err = {}, str(exc)
-        # let the EKF take the jump (the vehicle flies to hold its target by it)
-        ctx.wait(lambda: False, SETTLE_WAIT_S / ctx.fleet.speedup)
+        # let the EKF take the jump: the vehicle flies to hold its target by it, truly moving
+        # the other way; wait until it moved most of the jump and rests
+        jump = float(np.hypot(self.north_m, self.east_m))
+
+        def flown() -> bool:
+            moved = float(np.hypot(*(v.position_xy - before)))
+            return moved >= 0.8 * jump and v.wait_for_target(v.applied_target_ned or (0, 0, 0), 0)
+
+        ctx.wait(flown, SETTLE_WAIT_S / ctx.fleet.speedup + 20.0)
         after = v.position_xy
         ctx.record(
             "gps_glitch",
@@ -110,8 +119,11 @@ class GpsGlitch(Fault):
         checks["the vehicle truly moved by about the jump"] = all(
             0.5 * j <= m <= 1.5 * j for m, j in zip(moved, jump, strict=True)
         )
-        final = rep["summary"]["final_max_error_m"]
-        checks[f"final true error <= {SITL_FINAL_BOUND_M} m"] = final <= SITL_FINAL_BOUND_M
+        finals = [flying_final_error_m(rep, e["uav"]) for e in evs]
+        final = max(finals) if finals else float("nan")
+        checks[f"the glitched vehicle back within {SITL_FINAL_BOUND_M} m"] = (
+            final <= SITL_FINAL_BOUND_M
+        )
         happened = "; ".join(
             f"FY{e['uav']:02d} GPS +{e['north_m']:g} m N, +{e['east_m']:g} m E before round "
             f"{e['round']}: truly moved {m:.2f} m; final {final:.3f} m"

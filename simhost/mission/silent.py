@@ -150,7 +150,11 @@ class SilentMission:
             "--timing",
             "slotted",
             "--move-model",
-            "instant" if self.m.cfg.fleet.dynamics == "instant" else "kinematic",
+            (
+                "instant"
+                if self.m.cfg.fleet.dynamics == "instant" and self.m.cfg.fleet.sitl is None
+                else "kinematic"  # real vehicles fly: their own limits in move_args
+            ),
             *self.move_args,
         ]
         if self.brief is not None:
@@ -301,6 +305,10 @@ class SilentMission:
             events=m.events,
             progress=progress,
         )
+        if m.cfg.fleet.sitl is not None:  # real vehicles hover and are read on the 1e-7 grid
+            from simhost.sitl.vehicle import HALF_MOVE_TOL_M
+
+            self.rounds.held_tol_m = self.rounds.at_target_tol_m = HALF_MOVE_TOL_M
         results = self.rounds.run()
         m.results.extend(results)
         m.timings["rounds_s"] = time.monotonic() - t

@@ -29,6 +29,11 @@ class Px4SitlConfig:
     def speedup(self) -> float:  # the ArduCopter config's name (simhost.sitl.report)
         return self.speed_factor
 
+    def companion_args(self) -> tuple[str, ...]:
+        """None here (the fleet adds each companion's ``--altitude-m``); no ``--hold-trim``:
+        PX4's EKF wanders at GPS grade, there is no centimetre rest offset to trim."""
+        return ()
+
     def mission_hooks(self) -> Any:
         from simhost.px4sitl import mission
 

@@ -42,6 +42,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO
 
+from simhost.sitl.process import _die_with_parent
+
 ENV_PX4_DIR = "EMCON_PX4_DIR"
 #: instance numbers this project uses: 11..39 keep 14540 + N clear of 14550 (QGroundControl's)
 #: and of every 14580 + M; 0-9 are left to people running PX4 by hand
@@ -339,6 +341,7 @@ class Px4Process:
             stdout=self._console,
             stderr=subprocess.STDOUT,
             start_new_session=True,  # no terminal signals from the mission's shell
+            preexec_fn=_die_with_parent,  # SIGTERM when the mission dies (PR_SET_PDEATHSIG)
         )
 
     def running(self) -> bool:

@@ -14,7 +14,7 @@ from simhost.sitl.process import ENV_BINARY, default_defaults, resolve_binary
 VEHICLE_KINDS = ("sim", "sitl", "px4-sitl")
 DEFAULT_GEO = GeoOrigin()  # ArduPilot SITL's default site
 #: boot timeout: process start to EKF ready, GUIDED and armed (42 s at speedup 1, measured)
-DEFAULT_BOOT_TIMEOUT_S = 120.0
+DEFAULT_BOOT_TIMEOUT_S = 180.0
 #: round timeout on SITL: a first round of Table 9 moves up to 15 m (flight and settling)
 SITL_ROUND_TIMEOUT_S = 60.0
 
@@ -26,6 +26,10 @@ class SitlConfig:
     defaults: Path | None = None
     boot_timeout_s: float = DEFAULT_BOOT_TIMEOUT_S
     origin: GeoOrigin = DEFAULT_GEO
+    hold_trim: bool = True  # companions trim their targets onto the EKF (companion/hold_trim.py)
+
+    def companion_args(self) -> tuple[str, ...]:
+        return ("--hold-trim",) if self.hold_trim else ()
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -34,6 +38,7 @@ class SitlConfig:
             "sitl_defaults": None if self.defaults is None else str(self.defaults),
             "sitl_boot_timeout_s": self.boot_timeout_s,
             "sitl_origin": [self.origin.lat_deg, self.origin.lon_deg, self.origin.alt_m],
+            "sitl_hold_trim": self.hold_trim,
         }
 
 
@@ -58,11 +63,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="SITL parameter defaults [copter.parm beside the binary, when present]",
     )
     g.add_argument(
+        "--sitl-no-hold-trim",
+        action="store_true",
+        help="companions send their targets untrimmed (ArduCopter then rests ~2 cm off them)",
+    )
+    g.add_argument(
         "--sitl-boot-timeout-s",
         type=float,
         default=None,
         help=f"start to EKF ready and armed, per vehicle [{DEFAULT_BOOT_TIMEOUT_S:g} s / speedup,"
-        " at least 30 s]",
+        " at least 60 s: a loaded machine runs the simulation slower than asked]",
     )
 
 
@@ -74,6 +84,14 @@ def from_args(args: argparse.Namespace) -> SitlConfig | None:
             if getattr(args, opt, None) is not None:
                 raise ValueError(f"--{opt.replace('_', '-')} needs --vehicles sitl")
         return None
+    for opt in ("hover_error_m", "odometry_drift_m_per_round"):
+        if getattr(args, opt, 0.0):
+            raise ValueError(
+                f"--{opt.replace('_', '-')} models the built-in vehicles' hover: a SITL vehicle "
+                "hovers (and its EKF drifts) by itself"
+            )
+    if getattr(args, "dynamics", "instant") != "instant":
+        raise ValueError("--dynamics is the built-in vehicles' model: SITL flies ArduCopter's own")
     binary = resolve_binary(args.sitl_binary)
     speedup = float(args.sitl_speedup)
     if not (math.isfinite(speedup) and 0 < speedup <= 20):
@@ -86,7 +104,13 @@ def from_args(args: argparse.Namespace) -> SitlConfig | None:
         defaults = default_defaults(binary)
     boot = args.sitl_boot_timeout_s
     if boot is None:
-        boot = max(30.0, DEFAULT_BOOT_TIMEOUT_S / speedup)
+        boot = max(60.0, DEFAULT_BOOT_TIMEOUT_S / speedup)
     if not (math.isfinite(boot) and boot > 0):
         raise ValueError(f"--sitl-boot-timeout-s must be > 0, got {boot!r}")
-    return SitlConfig(binary=binary, speedup=speedup, defaults=defaults, boot_timeout_s=boot)
+    return SitlConfig(
+        binary=binary,
+        speedup=speedup,
+        defaults=defaults,
+        boot_timeout_s=boot,
+        hold_trim=not args.sitl_no_hold_trim,
+    )

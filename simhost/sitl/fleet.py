@@ -38,7 +38,7 @@ from simhost.sitl.vehicle import STREAMS_US, SitlVehicle
 
 #: parameters set on every vehicle after boot (PARAM_SET on the ground station's link)
 DEFAULT_BOOT_TIMEOUT_S = 120.0
-TAKEOFF_TIMEOUT_S = 60.0  # simulated seconds to climb and settle (x 1/speedup on the wall)
+TAKEOFF_TIMEOUT_S = 90.0  # simulated seconds to climb and settle (x 1/speedup on the wall)
 
 
 class SitlNotReady(RuntimeError):
@@ -245,7 +245,7 @@ class SitlFleet:
         self._command(k, "arm", lambda: link.arm(timeout_s=2.0), deadline)
         t["armed_s"] = time.monotonic() - self._t_start
         self._command(k, "takeoff", lambda: link.takeoff(altitude_m, timeout_s=2.0), deadline)
-        climb_deadline = time.monotonic() + TAKEOFF_TIMEOUT_S / self.speedup + 10.0
+        climb_deadline = time.monotonic() + TAKEOFF_TIMEOUT_S / self.speedup + 30.0
 
         def at_altitude() -> bool:
             ned = v.ekf_local_ned
@@ -254,6 +254,11 @@ class SitlFleet:
         if not v.wait(at_altitude, max(0.0, climb_deadline - time.monotonic())):
             raise self._fail(k, f"not at {altitude_m:g} m after the takeoff")
         t["at_altitude_s"] = time.monotonic() - self._t_start
+        # from here on every GUIDED target is the companion's: their altitudes are the mission's
+        # (during the take-off ArduCopter reports its target with z = 0)
+        with v._cond:
+            v.targets_applied = 0
+            v.target_downs.clear()
 
     def _command(self, k: int, what: str, send: Any, deadline: float) -> None:
         """Send until accepted (ArduCopter refuses while a pre-arm check fails, e.g. right
