@@ -44,6 +44,9 @@ from simhost.px4sitl.vehicle import Px4Vehicle
 
 TAKEOFF_TIMEOUT_S = 90.0  # wall seconds from the takeoff command to the hover at the altitude
 MAV_CMD_NAV_TAKEOFF = 22
+MAV_CMD_DO_REPOSITION = 192
+#: the EKF's global position this close to the formation start before OFFBOARD
+START_TOLERANCE_M = 0.3
 MAV_RESULT_ACCEPTED = 0
 #: the report's altitude check on PX4: its EKF altitude wanders at GPS grade (0.32 m measured
 #: after the rounds of a 5-drone mission; docs/sitl.md), not ArduCopter's centimetres
@@ -271,9 +274,27 @@ class Px4Fleet:
             raise self._fail(k, "exited before it was ready")
         t["ready_s"] = time.monotonic() - self._t_start
         self.set_param(k, "MIS_TAKEOFF_ALT", float(altitude_m))
-        self._command(k, "arm", lambda: link.arm(timeout_s=2.0), deadline)
-        t["armed_s"] = time.monotonic() - self._t_start
-        self._command(k, "takeoff", lambda: self._takeoff(k, altitude_m), deadline)
+        home_amsl = self._home_amsl_m(k)  # before arming: the takeoff follows the arm at once
+        attempts = 0
+        while True:  # PX4 disarms by itself when the takeoff does not follow (COM_DISARM_PRFLT)
+            attempts += 1
+            self._command(k, "arm", lambda: link.arm(timeout_s=2.0), deadline)
+            t["armed_s"] = time.monotonic() - self._t_start
+            self._command(k, "takeoff", lambda: self._takeoff(k, home_amsl + altitude_m), deadline)
+
+            def climbing() -> bool:
+                st = link.state
+                return st is not None and (
+                    not st.armed or v.landed_state in (2, 3) or v.altitude_m > 1.0
+                )
+
+            v.wait(climbing, max(1.0, min(20.0, deadline - time.monotonic())))
+            st = link.state
+            if st is not None and st.armed and v.altitude_m > 0.5:
+                break
+            if time.monotonic() > deadline or attempts >= 5:
+                raise self._fail(k, f"did not take off ({attempts} attempts)")
+        t["takeoff_attempts"] = attempts
         climb_deadline = time.monotonic() + TAKEOFF_TIMEOUT_S
 
         def hovering() -> bool:
@@ -290,15 +311,65 @@ class Px4Fleet:
                 k, f"not hovering at {altitude_m:g} m after the takeoff (at {v.altitude_m:.2f} m)"
             )
         t["at_altitude_s"] = time.monotonic() - self._t_start
+        self._goto_start(k, altitude_m, climb_deadline)
+        t["at_start_s"] = time.monotonic() - self._t_start
 
-    def _takeoff(self, k: int, altitude_m: float) -> int:
-        home_amsl = self._home_amsl_m(k)
+    def _goto_start(self, k: int, altitude_m: float, deadline: float) -> None:
+        """Fly back over the formation start (DO_REPOSITION by COMMAND_INT, degE7, AMSL) and
+        wait until the EKF's global position is within :data:`START_TOLERANCE_M` of it.
+
+        Measured: PX4 SIH drifts 1-3 m during boot and takeoff (its yaw and velocity estimates
+        settle while it climbs), and the references FY00/FY01 never move afterwards, so
+        without this the whole formation frame was 2.7 m off (6-drone run, final error 6 m)."""
+        v, link = self.vehicles[k], self.links[k]
+        lat, lon = self.geo.home_e7(*(float(c) for c in self.origins_xy[k]))
+        amsl = self._home_amsl_m(k) + altitude_m
+        acks: list[int] = []
+
+        def on(msg: Any) -> None:
+            if msg.get_msgId() == 77 and msg.command == MAV_CMD_DO_REPOSITION:
+                acks.append(int(msg.result))
+
+        link.add_listener(on)
+        pkt = link.encoder.pack(
+            "command_int", sysid_of(k), 1, 0, MAV_CMD_DO_REPOSITION, 0, 0,
+            -1.0, 1.0, 0.0, math.nan, lat, lon, amsl,
+        )  # fmt: skip
+        while not acks or acks[-1] != MAV_RESULT_ACCEPTED:
+            if time.monotonic() > deadline:
+                raise self._fail(k, f"refused DO_REPOSITION to its start (answers {acks})")
+            link.send_bytes(pkt)
+            v.wait(lambda: bool(acks), 1.0)
+        start = self.origins_xy[k]
+
+        def there() -> bool:
+            g = v.global_xy
+            ned = v.ekf_local_ned
+            return (
+                bool(np.all(np.isfinite(g)))
+                and float(np.hypot(*(g - start))) < START_TOLERANCE_M
+                and abs(v.altitude_m - altitude_m) < 0.5
+                and ned is not None
+                and math.hypot(*v._ekf_vel[:2]) < 0.3
+            )
+
+        if not v.wait(there, max(5.0, deadline - time.monotonic())):
+            g = v.global_xy
+            raise self._fail(
+                k, f"not over its start after DO_REPOSITION ({float(np.hypot(*(g - start))):.2f} m)"
+            )
+        self.timings[k]["start_offset_truth_m"] = float(np.hypot(*(v.position_xy - start)))
+
+    def _takeoff(self, k: int, amsl_m: float) -> int:
         nan = math.nan
         return self.links[k].command_long(
-            MAV_CMD_NAV_TAKEOFF, 0, 0, 0, nan, nan, nan, home_amsl + altitude_m, timeout_s=2.0
+            MAV_CMD_NAV_TAKEOFF, 0, 0, 0, nan, nan, nan, amsl_m, timeout_s=2.0
         )
 
     def _home_amsl_m(self, k: int) -> float:
+        v = self.vehicles[k]
+        if v.home_amsl_m is not None:  # HOME_POSITION streams on the ground station link
+            return v.home_amsl_m
         got: list[float] = []
 
         def on(msg: Any) -> None:

@@ -70,7 +70,10 @@ class Px4Vehicle(SitlVehicle):
         self.truth_link = truth
         self.home_down_m: float | None = None
         self.home_e7: tuple[int, int] | None = None
+        self.home_amsl_m: float | None = None
         self.global_position_seen = False
+        self.global_xy = np.full(2, np.nan)  # the EKF's global position, formation frame
+        self.boot_truth_xy: np.ndarray | None = None  # the first truth (SIH's home)
         self.truth_messages = 0
         self.mode: str | None = None
         self.mode_changes: list[tuple[float, str]] = []  # (monotonic, mode): for faults
@@ -83,6 +86,8 @@ class Px4Vehicle(SitlVehicle):
         x, y = self.geo.xy_of_latlon_e7(float(msg.lat), float(msg.lon))
         with self._cond:
             self._truth_xy = np.array([x, y])
+            if self.boot_truth_xy is None:
+                self.boot_truth_xy = self._truth_xy.copy()
             self._truth_vel = (msg.vx / 100.0, msg.vy / 100.0, msg.vz / 100.0)
             self._true_alt_amsl = msg.alt / 1000.0
             if self._ground_alt_amsl is None:
@@ -103,13 +108,14 @@ class Px4Vehicle(SitlVehicle):
         if mid == MSG_HOME_POSITION:
             with self._cond:
                 self.home_down_m = float(msg.z)
+                self.home_amsl_m = msg.altitude / 1000.0
                 self.home_e7 = (int(msg.latitude), int(msg.longitude))
                 self._cond.notify_all()
         elif mid == MSG_GLOBAL_POSITION_INT:
-            if not self.global_position_seen:
-                with self._cond:
-                    self.global_position_seen = True
-                    self._cond.notify_all()
+            with self._cond:
+                self.global_position_seen = True
+                self.global_xy = np.array(self.geo.xy_of_latlon_e7(float(msg.lat), float(msg.lon)))
+                self._cond.notify_all()
         elif mid == MSG_HEARTBEAT:
             st = self.link.state
             mode = None if st is None else st.mode
@@ -194,4 +200,6 @@ class Px4Vehicle(SitlVehicle):
         rec["truth_messages"] = self.truth_messages
         rec["modes"] = [m for _, m in self.mode_changes]
         rec["hover_wander_m"] = getattr(self, "hover_wander_m", None)
+        if self.boot_truth_xy is not None:
+            rec["boot_truth_minus_start_m"] = (self.boot_truth_xy - self.origin_xy).tolist()
         return rec
