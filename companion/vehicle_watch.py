@@ -57,8 +57,7 @@ class VehicleWatch:
     @property
     def down_m(self) -> float | None:
         """The NED down of the hold altitude (None while it is not known)."""
-        alt = self._fc.hold_altitude_m()
-        return None if alt is None else -alt
+        return self._fc.hold_down_m()
 
     def moved_to(self, sent_ned: tuple[float, float, float]) -> None:
         """A target was sent: it is the current point now."""
