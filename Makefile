@@ -4,7 +4,11 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint format bench clean venv
+# make test runs on TEST_WORKERS pytest-xdist workers (tests/conftest.py: longest first, shared
+# fixtures grouped, exclusive tests alone); TEST_WORKERS=0 runs in one process.
+TEST_WORKERS ?= 2
+
+.PHONY: demo test check lint format bench clean venv
 
 venv: $(STAMP)
 
@@ -18,7 +22,11 @@ demo: $(STAMP)
 	$(PY) -m simhost.demo
 
 test: $(STAMP)
-	$(PY) -m pytest -q --durations=25
+	$(PY) -m pytest -q --durations=25 -n $(TEST_WORKERS) --dist loadgroup
+
+# the inner loop: unit and contract tests (no sockets, no processes)
+check: $(STAMP)
+	$(PY) -m pytest -q -n $(TEST_WORKERS) tests/unit tests/contract
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff format --check .

@@ -1,6 +1,27 @@
-"""Shared fixtures. Markers are registered strictly in pyproject.toml."""
+"""Shared fixtures and the suite's scheduling. Markers are registered strictly in pyproject.toml.
+
+``make test`` runs on pytest-xdist workers (``-n 2 --dist loadgroup``); this file keeps that
+correct and balanced:
+
+* **Order**: the longest tests start first (``slow``, then ``simulation``, then
+  ``integration``, then the rest, each in collection order), so the short unit and contract
+  tests fill the workers at the end instead of one worker finishing a live mission alone.
+* **Shared fixtures stay shared**: a test that uses a module- (or wider) scoped fixture, e.g.
+  a mission run once for several tests, is put in the ``xdist_group`` of that fixture, so the
+  fixture runs once, on one worker. An explicit ``@pytest.mark.xdist_group(name)`` wins.
+* **Exclusive tests**: ``@pytest.mark.exclusive`` runs a test alone: no other test of the suite
+  runs on another worker meanwhile (a shared/exclusive ``flock`` taken around each test's
+  set-up, call and teardown). For tests that measure timing against a documented budget
+  (silent missions at their minimum slot); without xdist it does nothing.
+"""
 
 from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,3 +37,64 @@ def formation() -> Formation:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(20251106)
+
+
+def _rank(item: pytest.Item) -> int:
+    if item.get_closest_marker("slow"):
+        return 0
+    if item.get_closest_marker("simulation"):
+        return 1
+    if item.get_closest_marker("integration"):
+        return 2
+    return 3
+
+
+def _shared_fixture_group(item: pytest.Item) -> str | None:
+    info = getattr(item, "_fixtureinfo", None)
+    if info is None:
+        return None
+    shared = []
+    for name in info.names_closure:
+        defs = info.name2fixturedefs.get(name)
+        # the suite's own fixtures only (plugins' session fixtures such as tmp_path_factory
+        # have no baseid)
+        if defs and defs[-1].scope != "function" and defs[-1].baseid:
+            shared.append(f"{defs[-1].baseid}::{name}")
+    return min(shared) if shared else None
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            group = _shared_fixture_group(item)
+            if group is not None:
+                item.add_marker(pytest.mark.xdist_group(group))
+    items.sort(key=_rank)  # stable: collection order within each rank
+
+
+@contextlib.contextmanager
+def _suite_lock(item: pytest.Item) -> Iterator[None]:
+    """Shared for every test, exclusive for ``exclusive`` ones, across this run's workers.
+    The gate (taken briefly by every test, held by an exclusive one while it waits) keeps a
+    busy worker from starving an exclusive test."""
+    if os.environ.get("PYTEST_XDIST_WORKER") is None:
+        yield
+        return
+    base = Path(item.config._tmp_path_factory.getbasetemp()).parent  # type: ignore[attr-defined]
+    exclusive = item.get_closest_marker("exclusive") is not None
+    with open(base / "suite.gate", "a+b") as gate, open(base / "suite.lock", "a+b") as lock:
+        fcntl.flock(gate, fcntl.LOCK_EX)
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH)
+        finally:
+            fcntl.flock(gate, fcntl.LOCK_UN)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+@pytest.hookimpl(hookwrapper=True, tryfirst=True)  # outermost: waiting is not the test's time
+def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> Iterator[None]:
+    with _suite_lock(item):
+        yield

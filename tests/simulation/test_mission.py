@@ -44,6 +44,14 @@ def _run_mission(out: Path, *extra: str, timeout_s: float = 240.0) -> dict[str, 
         f"tcp/127.0.0.1:{free_port()}",
         "--seed",
         "3",
+        # The conductor waits for every report (a condition); the round timeout only bounds a
+        # dead companion's wait. Its 10 s default was a bet on the machine's speed: at load
+        # 20-40 a first withheld-ids round (ten companions importing scipy at once) and a
+        # 605-probe round took over 10 s, were counted late, and live left the plan. These
+        # tests check live = plan, not the dead-companion timeout (tests/integration/
+        # test_conductor.py does, at 1 s), so the bound is one no working round reaches.
+        "--round-timeout-s",
+        "120",
         "--json",
         str(out / "copy.json"),
         *extra,
@@ -185,6 +193,7 @@ def test_hidden_emitter_ids_mission_as_accurate_and_counted(
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(450)  # 30 probe rounds: 105 s at load 30; its mission's own limit is 400 s
 def test_probe_mission_live_equals_plan(tmp_path: Path) -> None:
     rep = _run_mission(tmp_path, "--explore", "probe", timeout_s=400.0)
     _check_live_equals_plan(rep)

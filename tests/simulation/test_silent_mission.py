@@ -63,11 +63,15 @@ def _check_radio(rep: dict[str, Any]) -> None:
     assert all(int(n) > 0 for n in radio["onboard_per_uav"].values())
 
 
+@pytest.mark.exclusive  # the documented minimum was measured beside 2 busy loops, not 2 missions
 def test_predict_at_the_minimum_slot_with_offset_clocks_and_the_silent_acl(
     tmp_path: Path,
 ) -> None:
-    run = _run(tmp_path, "silent-acl", "--secure-zenoh", *OFFSETS, rows=("clock_offset",))
-    rep = _check_silent(run, 30)
+    # 12 slots: every drone with an offset clock (FY03, 05, 07, 09) listens in several
+    run = _run(
+        tmp_path, "silent-acl", "--secure-zenoh", "--rounds", "12", *OFFSETS, rows=("clock_offset",)
+    )
+    rep = _check_silent(run, 12)
     t = rep["timing"]
     assert t["slot_s"] == t["minimum"]["slot_s"] == pytest.approx(1.0) and not t["below_minimum"]
     assert rep["config"]["secure_zenoh"] is True
@@ -88,6 +92,7 @@ def test_predict_at_the_minimum_slot_with_offset_clocks_and_the_silent_acl(
     assert brief["schedule"] == rep["plan"]["schedule"]
 
 
+@pytest.mark.exclusive  # as above: a timing budget measured with the machine to itself
 def test_probe_at_the_minimum_slot_with_offset_clocks(tmp_path: Path) -> None:
     run = _run(tmp_path, "silent-probe", "--explore", "probe", "--rounds", "8", *OFFSETS)
     rep = _check_silent(run, 8)
