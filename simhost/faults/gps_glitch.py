@@ -21,13 +21,13 @@ import numpy as np
 
 from simhost.faults.base import Evidence, Fault, FaultContext, FaultSpecError, RowKind
 from simhost.faults.sitl_wind import SITL_FINAL_BOUND_M, flying_final_error_m
-from simhost.faults.spec import check_drone_round
+from simhost.faults.spec import check_drone_round, need_sitl
 from simhost.sitl.geodesy import LOCATION_SCALING_FACTOR_INV, longitude_scale
-from simhost.sitl.params import need_sitl, set_params
+from simhost.sitl.params import set_params
 
 if TYPE_CHECKING:
     from simhost.evidence import CaseRun
-    from simhost.mission.config import MissionConfig
+    from simhost.faults.base import MissionSettings
 
 _SPEC = re.compile(r"^(\d+)@(\d+):(-?[0-9.]+),(-?[0-9.]+)$")
 SETTLE_WAIT_S = 30.0  # simulated seconds, at most, for the EKF to take the jump (and the
@@ -62,7 +62,7 @@ class GpsGlitch(Fault):
             raise FaultSpecError(f"{cls.option}: expected K@ROUND:NORTH,EAST, got {text!r}")
         return cls(int(m[1]), int(m[2]), float(m[3]), float(m[4]))
 
-    def check(self, n_drones: int, n_rounds: int, cfg: MissionConfig) -> None:
+    def check(self, n_drones: int, n_rounds: int, cfg: MissionSettings) -> None:
         need_sitl(self.option, cfg)
         check_drone_round(self, n_drones, n_rounds)
 

@@ -16,13 +16,13 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from simhost.faults.base import Evidence, Fault, FaultContext, FaultSpecError, RowKind
-from simhost.faults.spec import check_drone_round, parse_at
+from simhost.faults.spec import check_drone_round, need_sitl, parse_at
 from simhost.faults.vehicle_ops import wait_companion
-from simhost.sitl.params import need_sitl, set_params
+from simhost.sitl.params import set_params
 
 if TYPE_CHECKING:
     from simhost.evidence import CaseRun
-    from simhost.mission.config import MissionConfig
+    from simhost.faults.base import MissionSettings
 
 WATCH_S = 60.0  # simulated seconds to watch the EKF and the mode after the loss (measured:
 # "EKF variance", "EKF Failsafe: changed to LAND Mode" 43 s after SIM_GPS1_ENABLE 0)
@@ -57,7 +57,7 @@ class GpsLoss(Fault):
             raise FaultSpecError(f"{cls.option}: expected K@ROUND, got {text!r}")
         return cls(k, r)
 
-    def check(self, n_drones: int, n_rounds: int, cfg: MissionConfig) -> None:
+    def check(self, n_drones: int, n_rounds: int, cfg: MissionSettings) -> None:
         need_sitl(self.option, cfg)
         check_drone_round(self, n_drones, n_rounds)
 

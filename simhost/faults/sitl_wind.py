@@ -16,12 +16,12 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from simhost.faults.base import Evidence, Fault, FaultContext, FaultSpecError, RowKind
-from simhost.faults.spec import check_drone_round
-from simhost.sitl.params import need_sitl, set_params
+from simhost.faults.spec import check_drone_round, need_sitl
+from simhost.sitl.params import set_params
 
 if TYPE_CHECKING:
     from simhost.evidence import CaseRun
-    from simhost.mission.config import MissionConfig
+    from simhost.faults.base import MissionSettings
 
 _SPEC = re.compile(r"^([0-9.]+)(?::([0-9.]+))?(?::([0-9.]+))?@(\d+)$")
 #: final max true error a SITL row accepts (docs/sitl.md: 0.07-0.11 m undisturbed, 10 drones)
@@ -71,7 +71,7 @@ class SitlWind(Fault):
         spd, d, turb, r = m.groups()
         return cls(float(spd), float(d or 0.0), float(turb or 0.0), int(r))
 
-    def check(self, n_drones: int, n_rounds: int, cfg: MissionConfig) -> None:
+    def check(self, n_drones: int, n_rounds: int, cfg: MissionSettings) -> None:
         need_sitl(self.option, cfg)
         check_drone_round(self, None, n_rounds)
         if not 0 <= self.speed_mps <= 20:

@@ -48,3 +48,9 @@ class DroneRoundFault(Fault):
 
     def check(self, n_drones: int, n_rounds: int, cfg: MissionSettings) -> None:
         check_drone_round(self, n_drones, n_rounds)
+
+
+def need_sitl(option: str, cfg: Any) -> None:
+    """FaultSpecError unless the mission flies SITL vehicles."""
+    if getattr(cfg.fleet, "sitl", None) is None:
+        raise FaultSpecError(f"{option} acts on ArduPilot's simulator: it needs --vehicles sitl")

@@ -207,7 +207,7 @@ class Mission:
         cfg, plan = self.cfg, self.plan
         assert plan is not None
         if cfg.fleet.sitl is not None:  # real ArduCopter or PX4 SITL processes (docs/sitl.md)
-            from simhost.sitl.backend import mission_hooks
+            from simhost.backends import mission_hooks
 
             self.fleet = mission_hooks(cfg.fleet.sitl).start_fleet(self)
             return
@@ -359,7 +359,7 @@ class Mission:
         urls = {k: cfg.network.vehicle_url(k) for k in range(n)}
         personality = self.fleet.personality
         if cfg.fleet.sitl is not None:  # real autopilots: streams, EKF, mode, arm, takeoff
-            from simhost.sitl.backend import mission_hooks
+            from simhost.backends import mission_hooks
 
             mission_hooks(cfg.fleet.sitl).prepare_fleet(self)
         else:

@@ -1,5 +1,5 @@
 """The mission's use of a PX4 SITL fleet (the ``px4-sitl`` twin of :mod:`simhost.sitl.mission`):
-what :class:`simhost.mission.Mission` calls through :func:`simhost.sitl.backend.mission_hooks`.
+what :class:`simhost.mission.Mission` calls through :func:`simhost.backends.mission_hooks`.
 
 * :func:`start_fleet`: the PX4 processes and their links, on the mission's stack.
 * :func:`prepare_fleet`: every vehicle a PX4 ground station's way (global position and home,
@@ -13,11 +13,11 @@ import time
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from simhost.mission.lifecycle import Mission
     from simhost.px4sitl.fleet import Px4Fleet
+    from simhost.sitl.host import FleetHost
 
 
-def start_fleet(m: Mission) -> Px4Fleet:
+def start_fleet(m: FleetHost) -> Px4Fleet:
     from simhost.px4sitl.fleet import Px4Fleet
 
     cfg, plan = m.cfg, m.plan
@@ -51,7 +51,7 @@ def start_fleet(m: Mission) -> Px4Fleet:
     return fleet
 
 
-def _hold_after_rounds(m: Mission) -> None:
+def _hold_after_rounds(m: FleetHost) -> None:
     """After every round ran: the hover wander of the final hold (truth, 10 s)."""
     from simhost.px4sitl.fleet import HOVER_MEASURE_S
 
@@ -63,7 +63,7 @@ def _hold_after_rounds(m: Mission) -> None:
     m.say(f"hover wander over a {HOVER_MEASURE_S:g} s hold (truth): {w:.3f} m")
 
 
-def prepare_fleet(m: Mission) -> None:
+def prepare_fleet(m: FleetHost) -> None:
     fleet, conductor, cfg = m.fleet, m.conductor, m.cfg
     assert conductor is not None
     t = time.monotonic()

@@ -77,23 +77,3 @@ class VehicleBackend(Protocol):
     def records(self) -> dict[str, dict[str, Any]]: ...
 
     def close(self) -> None: ...
-
-
-def backends() -> dict[str, type]:
-    """``--vehicles`` name -> backend class (a second real autopilot adds one line)."""
-    from simhost.px4sitl.fleet import Px4Fleet
-    from simhost.sitl.fleet import SitlFleet
-
-    return {"sitl": SitlFleet, "px4-sitl": Px4Fleet}
-
-
-def mission_hooks(real: Any) -> Any:
-    """The module with ``start_fleet`` / ``prepare_fleet`` of a mission's real-autopilot config
-    (``cfg.fleet.sitl``): its own ``mission_hooks()`` (PX4: :mod:`simhost.px4sitl.mission`),
-    else ArduCopter's :mod:`simhost.sitl.mission`."""
-    hooks = getattr(real, "mission_hooks", None)
-    if hooks is not None:
-        return hooks()
-    from simhost.sitl import mission
-
-    return mission

@@ -16,8 +16,8 @@ from typing import TYPE_CHECKING, Any
 from companion.slots import MoveModel
 
 if TYPE_CHECKING:
-    from simhost.mission.lifecycle import Mission
     from simhost.sitl.fleet import SitlFleet
+    from simhost.sitl.host import FleetHost
 
 #: seconds (simulated) from a move's end to seeing it settled on SITL (SETTLE_* thresholds):
 #: measured 1.5-3.5 s after moves of 0.1-12 m (docs/sitl.md)
@@ -27,7 +27,7 @@ SITL_SETTLE_S = 4.0
 SITL_MOVE_MARGIN = 1.8
 
 
-def start_fleet(m: Mission) -> SitlFleet:
+def start_fleet(m: FleetHost) -> SitlFleet:
     from simhost.sitl.fleet import SitlFleet
 
     cfg, plan = m.cfg, m.plan
@@ -78,7 +78,7 @@ def companion_move_args(model: MoveModel) -> tuple[str, ...]:
     )
 
 
-def prepare_fleet(m: Mission) -> None:
+def prepare_fleet(m: FleetHost) -> None:
     fleet, conductor, cfg = m.fleet, m.conductor, m.cfg
     assert conductor is not None
     t = time.monotonic()
@@ -120,7 +120,7 @@ def read_params(fleet: SitlFleet, k: int, names: tuple[str, ...], timeout_s: flo
     return {n: got[n] for n in names if n in got}
 
 
-def slot_move_model(m: Mission) -> tuple[MoveModel, dict[str, Any]]:
+def slot_move_model(m: FleetHost) -> tuple[MoveModel, dict[str, Any]]:
     """The silent slot's move model on SITL: the vehicles' own WPNAV_SPEED and WPNAV_ACCEL (the
     slowest vehicle's), stretched for ArduCopter's shaped profile, plus its settling, all
     divided by the speedup (the slot clock is the wall's)."""

@@ -55,11 +55,3 @@ def set_params(link: Any, k: int, values: dict[str, float], timeout_s: float = 5
                     f"FY{k:02d}: {name} = {value} not confirmed (last {got.get(name)})"
                 )
     return {n: got[n] for n in values}
-
-
-def need_sitl(option: str, cfg: Any) -> None:
-    """FaultSpecError unless the mission flies SITL vehicles."""
-    from simhost.faults.base import FaultSpecError
-
-    if getattr(cfg.fleet, "sitl", None) is None:
-        raise FaultSpecError(f"{option} acts on ArduPilot's simulator: it needs --vehicles sitl")

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from companion.hold_trim import DEADBAND_M, MAX_TRIM_M, HoldTrim
-from simhost.sitl.backend import VehicleBackend, backends
+from simhost.backends import backends
+from simhost.sitl.backend import VehicleBackend
 from simhost.sitl.fleet import SitlFleet, snap_to_e7
 from simhost.sitl.geodesy import LOCATION_SCALING_FACTOR, GeoOrigin
 from simhost.sitl.process import SitlSpec
