@@ -129,8 +129,8 @@ class SetpointLoss(Fault):
         checks["setpoints dropped"] = bool(evs) and all(e["dropped"] > 0 for e in evs)
         px4 = [e for e in evs if e["autopilot"] == "px4"]
         others = [e for e in evs if e["autopilot"] != "px4"]
-        checks["PX4 left OFFBOARD within 0.5 s of the last setpoint (+0.2 s)"] = all(
-            e["left_offboard"] and e["left_after_s"] <= 0.7 for e in px4
+        checks["PX4 left OFFBOARD within COM_OF_LOSS_T 1.0 s of the last setpoint (+0.2 s)"] = all(
+            e["left_offboard"] and e["left_after_s"] <= 1.2 for e in px4
         )
         checks["the companion reported it"] = all(
             e["companion_saw"] and "left OFFBOARD" in (e["companion_detail"] or "") for e in px4

@@ -10,8 +10,9 @@ What differs from ArduCopter:
   AUTO.LOITER ("Hold", what PX4 SITL shows with no RC).
 * **OFFBOARD**: position targets steer the vehicle only in OFFBOARD, armed. The switch to OFFBOARD
   is refused (TEMPORARILY_REJECTED) unless SET_POSITION_TARGET_LOCAL_NED has been streaming above
-  2 Hz (no gap over :attr:`PX4.offboard_loss_s` = 0.5 s) for :attr:`PX4.offboard_stream_min_s`
-  = 1 s; once in OFFBOARD, 0.5 s without a setpoint is the offboard-loss failsafe: the vehicle
+  2 Hz (no gap over :attr:`PX4.offboard_gap_s` = 0.5 s) for :attr:`PX4.offboard_stream_min_s`
+  = 1 s; once in OFFBOARD, :attr:`PX4.offboard_loss_s` = 1.0 s (``COM_OF_LOSS_T``, as real PX4
+  v1.15 SIH does it: docs/sitl.md) without a setpoint is the offboard-loss failsafe: the vehicle
   switches to AUTO.LOITER (Hold, ``COM_OBL_RC_ACT`` = 5) and stops where it is (counted
   ``offboard_lost``). Real PX4 is more lenient on both sides (one fresh setpoint enables OFFBOARD;
   the loss timeout ``COM_OF_LOSS_T`` defaults to 1.0 s; its default action, Position mode, needs
@@ -104,10 +105,13 @@ class PX4(Personality):
     rtl_mode: ClassVar[str] = "AUTO.RTL"
     land_mode: ClassVar[str] = "AUTO.LAND"
     set_mode_ack_command: ClassVar[int] = mav.MAV_CMD_DO_SET_MODE
-    #: OFFBOARD engages after setpoints streamed this long with no gap over offboard_loss_s
+    #: OFFBOARD engages after setpoints streamed this long with no gap over offboard_gap_s
     offboard_stream_min_s: ClassVar[float] = 1.0
-    #: a gap this long ends a setpoint stream (> 2 Hz needed) and triggers the failsafe
-    offboard_loss_s: ClassVar[float] = 0.5
+    #: a gap this long ends a setpoint stream (> 2 Hz needed to enter OFFBOARD)
+    offboard_gap_s: ClassVar[float] = 0.5
+    #: in OFFBOARD, this long without a setpoint triggers the failsafe (COM_OF_LOSS_T 1.0 s;
+    #: real PX4 SITL measured 1.0-1.3 s from the last setpoint to Hold)
+    offboard_loss_s: ClassVar[float] = 1.0
     #: the offboard-loss failsafe's mode (COM_OBL_RC_ACT 5, Hold)
     failsafe_mode: ClassVar[str] = "AUTO.LOITER"
 
@@ -210,18 +214,18 @@ class PX4(Personality):
 
     # ---- OFFBOARD and the autopilot's own transitions -------------------------------------------
     def offboard_signal(self, v: RuledVehicle, now_s: float) -> bool:
-        """Setpoints have streamed with no gap over :attr:`offboard_loss_s` for at least
-        :attr:`offboard_stream_min_s`, the last one less than :attr:`offboard_loss_s` ago."""
+        """Setpoints have streamed with no gap over :attr:`offboard_gap_s` for at least
+        :attr:`offboard_stream_min_s`, the last one less than :attr:`offboard_gap_s` ago."""
         st = v.autopilot_state
         last, since = st.get("setpoint_last_s"), st.get("stream_since_s")
         if last is None or since is None:
             return False
-        return now_s - last <= self.offboard_loss_s and last - since >= self.offboard_stream_min_s
+        return now_s - last <= self.offboard_gap_s and last - since >= self.offboard_stream_min_s
 
     def on_setpoint(self, v: RuledVehicle, now_s: float) -> None:
         st = v.autopilot_state
         last = st.get("setpoint_last_s")
-        if last is None or now_s - last > self.offboard_loss_s:
+        if last is None or now_s - last > self.offboard_gap_s:
             st["stream_since_s"] = now_s
         st["setpoint_last_s"] = now_s
 

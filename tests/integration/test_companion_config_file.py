@@ -32,6 +32,8 @@ BASE = (
 
 def _toml_value(action: argparse.Action) -> tuple[str, object]:
     """A TOML literal for ``action`` and the value argparse should end up with."""
+    if isinstance(action, argparse._StoreTrueAction):
+        return "true", True
     if action.choices is not None:
         choice = sorted(action.choices, key=str)[-1]
         return f'"{choice}"', choice

@@ -112,6 +112,9 @@ def test_the_mission_cli_builds_fault_options_from_the_registry() -> None:
         "mode_changes": [],
         "rtl": [],
         "setpoint_losses": [],
+        "sitl_wind": None,
+        "gps_glitch": [],
+        "gps_loss": [],
     }
     for fault in faults.FAULTS:  # every option is on the command line, in its group
         assert any(fault.option in a.option_strings for a in parser._actions), fault.option

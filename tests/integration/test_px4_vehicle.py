@@ -135,11 +135,11 @@ def test_offboard_needs_a_stream_and_falls_back_when_it_stops(
         time.sleep(1.5)
         assert v.mode == "OFFBOARD"
         comp.stop_target_stream()
-        assert v.wait_until(lambda s: s.mode != "OFFBOARD", 2.0)
+        assert v.wait_until(lambda s: s.mode != "OFFBOARD", 3.0)
     assert v.mode == "AUTO.LOITER" and v.counters["offboard_lost"] == 1
     st = v.autopilot_state
     silence_s = st["offboard_lost_at_s"] - st["setpoint_last_s"]
-    assert 0.5 < silence_s <= 0.6, silence_s  # 0.5 s after the last setpoint (50 Hz ticks)
+    assert 1.0 < silence_s <= 1.1, silence_s  # COM_OF_LOSS_T after the last setpoint (50 Hz ticks)
     assert tuple(v.position_ned) == (3.0, -4.0, -12.0)  # Hold: it stays where it was
 
 

@@ -81,7 +81,7 @@ def test_boot_order_stream_requests_mode_change_and_setpoint_loss(
     loss = events["setpoint_loss"]
     if name == "fc-px4":  # PX4 left OFFBOARD for Hold and the companion said so
         assert loss["left_offboard"] and loss["mode_after"] == "AUTO.LOITER"
-        assert loss["left_after_s"] <= 0.7
+        assert loss["left_after_s"] <= 1.2  # COM_OF_LOSS_T 1.0 s (+0.2 s)
         assert "left OFFBOARD for AUTO.LOITER" in loss["companion_detail"]
         assert loss["reengaged"] and loss["companion_resumed"]
         vehicle = rep["counters"]["vehicles"][str(loss["uav"])]
