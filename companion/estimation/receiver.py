@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -27,6 +28,20 @@ from protocol.geometry import Formation
 
 FloatArray = NDArray[np.float64]
 BeliefsOf = Callable[[tuple[int, ...]], dict[int, EmitterBelief]]
+
+
+class NoisyWorld(Protocol):
+    """What the formation covariance model takes from a mission's noise besides the estimator
+    (:class:`NoiseModel`, the planner's ``NoisyMissionConfig``)."""
+
+    @property
+    def snapshots(self) -> int: ...
+    @property
+    def start_std_m(self) -> float: ...
+    @property
+    def hover_std_m(self) -> float: ...
+    @property
+    def miss_probability(self) -> float: ...
 
 
 @dataclass(frozen=True)
@@ -61,18 +76,26 @@ class NoiseModel:
         )
 
     def network_model(self, formation: Formation) -> NetworkModel:
-        est = self.estimator_config()
-        return NetworkModel(
-            formation=formation,
-            noise_std_rad=est.noise_std_rad,
-            snapshots=self.snapshots,
-            start_std_m=self.start_std_m,
-            hover_std_m=self.hover_std_m,
-            odometry_drift_m=est.odometry_drift_m,
-            min_noise_std_rad=est.min_noise_std_rad,
-            linearisation_factor=est.linearisation_factor,
-            miss_probability=self.miss_probability,
-        )
+        return estimator_network_model(formation, self.estimator_config(), self)
+
+
+def estimator_network_model(
+    formation: Formation, est: EstimatorConfig, world: NoisyWorld
+) -> NetworkModel:
+    """The formation covariance model an estimator ``est`` runs with: its bearing noise,
+    odometry drift, noise floor and linearisation factor; the ``world``'s snapshots a round,
+    start prior, hover and miss probability."""
+    return NetworkModel(
+        formation=formation,
+        noise_std_rad=est.noise_std_rad,
+        snapshots=world.snapshots,
+        start_std_m=world.start_std_m,
+        hover_std_m=world.hover_std_m,
+        odometry_drift_m=est.odometry_drift_m,
+        min_noise_std_rad=est.min_noise_std_rad,
+        linearisation_factor=est.linearisation_factor,
+        miss_probability=world.miss_probability,
+    )
 
 
 @dataclass(frozen=True, eq=False)

@@ -45,7 +45,12 @@ from companion.estimation import (
     initial_estimate_at_desired,
     initial_network_state,
 )
-from companion.estimation.receiver import NoiseModel, ReceiverStep, receiver_round
+from companion.estimation.receiver import (
+    NoiseModel,
+    ReceiverStep,
+    estimator_network_model,
+    receiver_round,
+)
 from companion.peje import float32_quantize
 from companion.round_logic import DEFAULT_MAX_OFFSET_M
 from protocol.geometry import PAPER_FORMATION, Formation
@@ -120,24 +125,9 @@ class NoisyMissionConfig:
         )
 
     def network_model(self) -> NetworkModel:
-        if (
-            self.estimator is None
-            and self.beliefs in ("network", "broadcast")
-            and self.noise_std_rad > 0
-        ):
-            return self.noise_model().network_model(self.formation)
-        est = self.estimator_config()
-        return NetworkModel(
-            formation=self.formation,
-            noise_std_rad=est.noise_std_rad,
-            snapshots=self.snapshots,
-            start_std_m=self.start_std_m,
-            hover_std_m=self.hover_std_m,
-            odometry_drift_m=est.odometry_drift_m,
-            min_noise_std_rad=est.min_noise_std_rad,
-            linearisation_factor=est.linearisation_factor,
-            miss_probability=self.miss_probability,
-        )
+        """With the network beliefs and noise and no estimator given: what a live companion
+        runs (``noise_model().network_model``), as :meth:`estimator_config` is."""
+        return estimator_network_model(self.formation, self.estimator_config(), self)
 
 
 @dataclass(frozen=True, eq=False)
