@@ -35,6 +35,8 @@ from simhost.planner.plan import PlanResult, plan
 from simhost.planner.starts import default_start_spec, random_start_xy, start_positions
 
 PAPER_MODE = ProbeMode.name  # the paper's explore mode (Tables 11-12, Fig. 21, 27, 29-31)
+#: One run of a sensitivity grid (Fig. 24-26): its curve's label, GA and search parameters.
+_Setting = tuple[str, GAConfig, SearchParams]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -287,32 +289,39 @@ def run(args: argparse.Namespace) -> int:
     s_vals = [6, 10] if quick else [10, 20, 30, 40]
     p_vals = [0.01, 0.1] if quick else [0.001, 0.005, 0.01, 0.1]
     e_vals = [0.5, 0.8] if quick else [0.1, 0.3, 0.5, 0.8]
-    grid_sp = np.zeros((len(s_vals), len(p_vals)))
-    curves_sp: dict[str, tuple[float, ...]] = {}
-    for i, sv in enumerate(s_vals):
-        for j, pv in enumerate(p_vals):
-            r = plan_on(
-                start,
-                seed=seed,
-                explore=PAPER_MODE,
-                params=params,
-                ga=dataclasses.replace(ga, population=sv, mutation_p=pv),
+
+    def sensitivity(
+        settings: list[_Setting], shape: tuple[int, int]
+    ) -> tuple[np.ndarray, dict[str, tuple[float, ...]]]:
+        """The paper's plan on ``start`` for each setting, row-major: the grid of mean log10
+        fitness of that ``shape``, and each run's curve by its label."""
+        curves = {
+            label: plan_on(start, seed=seed, explore=PAPER_MODE, params=p, ga=g).mean_fitness
+            for label, g, p in settings
+        }
+        grid = np.array([float(np.mean(np.log10(c))) for c in curves.values()]).reshape(shape)
+        return grid, curves
+
+    grid_sp, curves_sp = sensitivity(
+        [
+            (f"S={sv}, P={pv}", dataclasses.replace(ga, population=sv, mutation_p=pv), params)
+            for sv in s_vals
+            for pv in p_vals
+        ],
+        (len(s_vals), len(p_vals)),
+    )
+    grid_eta, curves_eta = sensitivity(
+        [
+            (
+                f"η_inter={ei}, η_outer={eo}",
+                ga,
+                dataclasses.replace(params, eta_inter=ei, eta_outer=eo),
             )
-            grid_sp[i, j] = float(np.mean(np.log10(r.mean_fitness)))
-            curves_sp[f"S={sv}, P={pv}"] = r.mean_fitness
-    grid_eta = np.zeros((len(e_vals), len(e_vals)))
-    curves_eta: dict[str, tuple[float, ...]] = {}
-    for i, ei in enumerate(e_vals):
-        for j, eo in enumerate(e_vals):
-            r = plan_on(
-                start,
-                seed=seed,
-                explore=PAPER_MODE,
-                ga=ga,
-                params=dataclasses.replace(params, eta_inter=ei, eta_outer=eo),
-            )
-            grid_eta[i, j] = float(np.mean(np.log10(r.mean_fitness)))
-            curves_eta[f"η_inter={ei}, η_outer={eo}"] = r.mean_fitness
+            for ei in e_vals
+            for eo in e_vals
+        ],
+        (len(e_vals), len(e_vals)),
+    )
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
     for a, g, xl, yl, xv, yv, t in (
         (ax[0], grid_sp, "P", "S", p_vals, s_vals, "(a) mean log10 fitness vs S, P"),
