@@ -1,10 +1,15 @@
 """Shared fixtures for integration tests: loopback Zenoh router and client sessions.
 
-* ``zenoh_router``: a router-mode Python session listening on ``tcp/127.0.0.1:<free port>``
-  (in this process), yields its endpoint string, closed in teardown.
+* ``zenoh_router_session``: a router-mode Python session listening on
+  ``tcp/127.0.0.1:<free port>`` (in this process), yields ``(session, endpoint)``, closed in
+  teardown; ``zenoh_router``: the same router, its endpoint string only.
 * ``zenoh_client``: a factory ``zenoh_client(endpoint=None) -> zenoh.Session`` opening client
   sessions (default: the ``zenoh_router`` endpoint); every session is closed in teardown.
 * ``wait_until(predicate, timeout_s)``: poll helper returning the predicate's last value.
+* ``table9_fleet``: ten simulated vehicles at Table 9's start, their MAVLink TCP servers
+  started on free ports, closed in teardown.
+* ``vehicle``: FY03's simulated vehicle in GUIDED, armed, and its MAVLink TCP server
+  (:func:`tests.support.companion_rig.start_vehicle`), closed in teardown.
 * ``companion_process(*args)``: start ``python -m companion.cli *args`` as a child process
   (stderr JSON lines in a file: ``.events()``), stopped with SIGTERM (then kill) in teardown.
 
@@ -27,17 +32,40 @@ import pytest
 import zenoh
 
 from protocol import zenoh_session
-from tests.support.ports import free_port
+from simhost.planner import table9_xy
+from simhost.vehicle import Fleet, SimVehicle, VehicleServer
+from tests.support.companion_rig import start_vehicle
+from tests.support.ports import free_base_port, free_port
 
 
 @pytest.fixture
-def zenoh_router() -> Iterator[str]:
+def zenoh_router_session() -> Iterator[tuple[zenoh.Session, str]]:
     endpoint = zenoh_session.tcp_endpoint(free_port())
     session = zenoh_session.open_router(endpoint)
     try:
-        yield endpoint
+        yield session, endpoint
     finally:
         session.close()
+
+
+@pytest.fixture
+def zenoh_router(zenoh_router_session: tuple[zenoh.Session, str]) -> str:
+    return zenoh_router_session[1]
+
+
+@pytest.fixture
+def table9_fleet() -> Iterator[Fleet]:
+    with Fleet(table9_xy(), base_port=free_base_port(10)) as fleet:
+        yield fleet
+
+
+@pytest.fixture
+def vehicle() -> Iterator[tuple[SimVehicle, VehicleServer]]:
+    v, srv = start_vehicle()
+    try:
+        yield v, srv
+    finally:
+        srv.close()
 
 
 @pytest.fixture

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -27,28 +27,13 @@ from protocol.messages import (
 )
 from simhost.sensor import SensorModel
 from simhost.vehicle import SimVehicle, VehicleServer
-from tests.support.ports import free_port
+from tests.support import companion_rig as rig
 
 pytestmark = pytest.mark.integration
 
 RUN = "itest"
-UAV = 3
-ALT_M = 10.0
+UAV, ALT_M = rig.UAV, rig.ALT_M
 F = PAPER_FORMATION
-
-
-@pytest.fixture
-def vehicle() -> Iterator[tuple[SimVehicle, VehicleServer]]:
-    origin = F.desired_xy(UAV) + np.array([3.0, -2.0])
-    v = SimVehicle(UAV, origin, altitude_m=ALT_M)
-    v.set_mode(4)  # GUIDED
-    v.arm()
-    srv = VehicleServer(v, free_port())
-    srv.start()
-    try:
-        yield v, srv
-    finally:
-        srv.close()
 
 
 class Watcher:
@@ -113,19 +98,7 @@ def observation(
 
 
 def companion_args(srv: VehicleServer, router: str, *extra: str) -> tuple[str, ...]:
-    return (
-        "--uav",
-        str(UAV),
-        "--mavlink",
-        f"tcp:127.0.0.1:{srv.port}",
-        "--zenoh-connect",
-        router,
-        "--run",
-        RUN,
-        "--log-level",
-        "debug",
-        *extra,
-    )
+    return rig.companion_args(srv, router, RUN, *extra)
 
 
 def expected_predict_target(v: SimVehicle, ann: RoundAnnouncement, obs: BearingObservation) -> Any:

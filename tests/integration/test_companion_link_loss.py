@@ -16,7 +16,6 @@ from tests.integration.test_companion_daemon import (
     Watcher,
     companion_args,
     observation,
-    vehicle,  # noqa: F401  (the fixture)
 )
 
 pytestmark = pytest.mark.integration
@@ -29,7 +28,7 @@ def _events(cp, name: str) -> list[dict]:  # type: ignore[no-untyped-def]
 @pytest.mark.timeout(60)
 @pytest.mark.parametrize("moved", [False, True], ids=["held", "moved-meanwhile"])
 def test_link_lost_and_back(
-    vehicle,  # noqa: F811
+    vehicle,
     zenoh_router,
     zenoh_client,
     companion_process,

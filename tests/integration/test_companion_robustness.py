@@ -21,19 +21,9 @@ from tests.integration.test_companion_daemon import (
     companion_args,
     observation,
 )
-from tests.support.ports import free_port
+from tests.support.companion_rig import start_vehicle
 
 pytestmark = pytest.mark.integration
-
-
-def start_vehicle(key: bytes | None = None, ready: bool = True) -> tuple[SimVehicle, VehicleServer]:
-    v = SimVehicle(UAV, F.desired_xy(UAV) + np.array([3.0, -2.0]), altitude_m=ALT_M)
-    if ready:
-        v.set_mode(4)
-        v.arm()
-    srv = VehicleServer(v, free_port(), signing_key=key)
-    srv.start()
-    return v, srv
 
 
 @pytest.fixture

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -23,7 +22,7 @@ import zenoh
 
 from companion.peje import SearchParams
 from companion.slots import SlotMission, SlotTiming
-from protocol import keys, zenoh_session
+from protocol import keys
 from protocol.geometry import PAPER_FORMATION
 from protocol.messages import (
     Bearing,
@@ -37,13 +36,12 @@ from protocol.zenoh_security import secure_mission_configs
 from simhost.radio_tap import RadioTap
 from simhost.sensor import SensorModel
 from simhost.vehicle import SimVehicle, VehicleServer
+from tests.support.companion_rig import UAV, companion_args
 from tests.support.ports import free_port
 
 pytestmark = pytest.mark.integration
 
 RUN = "silent-it"
-UAV = 3
-ALT_M = 10.0
 F = PAPER_FORMATION
 SLOT_S = 0.8
 # FY03 emits in slot 1; every slot has a different set of emitters, so an observation of the
@@ -61,30 +59,6 @@ def _mission(explore: str, t0: float) -> SlotMission:
         search=SMALL_SEARCH,
         timing=SlotTiming(t0, SLOT_S, len(SCHEDULE)),
     )
-
-
-@pytest.fixture
-def vehicle() -> Iterator[tuple[SimVehicle, VehicleServer]]:
-    origin = F.desired_xy(UAV) + np.array([3.0, -2.0])
-    v = SimVehicle(UAV, origin, altitude_m=ALT_M)
-    v.set_mode(4)  # GUIDED
-    v.arm()
-    srv = VehicleServer(v, free_port())
-    srv.start()
-    try:
-        yield v, srv
-    finally:
-        srv.close()
-
-
-@pytest.fixture
-def router() -> Iterator[tuple[zenoh.Session, str]]:
-    endpoint = zenoh_session.tcp_endpoint(free_port())
-    s = zenoh_session.open_router(endpoint)
-    try:
-        yield s, endpoint
-    finally:
-        s.close()
 
 
 class OnboardSensor:
@@ -180,22 +154,8 @@ class OnboardSensor:
 
 
 def _args(srv: VehicleServer, endpoint: str, *extra: str) -> tuple[str, ...]:
-    return (
-        "--uav",
-        str(UAV),
-        "--mavlink",
-        f"tcp:127.0.0.1:{srv.port}",
-        "--zenoh-connect",
-        endpoint,
-        "--run",
-        RUN,
-        "--timing",
-        "slotted",
-        "--move-model",
-        "instant",
-        "--log-level",
-        "debug",
-        *extra,
+    return companion_args(
+        srv, endpoint, RUN, "--timing", "slotted", "--move-model", "instant", *extra
     )
 
 
@@ -229,10 +189,10 @@ def _no_radio(tap: RadioTap, allowed: dict[str, int] | None = None) -> dict[str,
 
 @pytest.mark.parametrize("explore", ["predict", "probe"])
 def test_silent_companion_runs_the_file_mission_on_its_own_clock(
-    vehicle, router, companion_process, tmp_path: Path, explore: str
+    vehicle, zenoh_router_session, companion_process, tmp_path: Path, explore: str
 ) -> None:
     v, srv = vehicle
-    session, endpoint = router
+    session, endpoint = zenoh_router_session
     tap = RadioTap(session, RUN)
     tap.start()
     sensor = OnboardSensor(session, v)
@@ -267,13 +227,13 @@ def test_silent_companion_runs_the_file_mission_on_its_own_clock(
 
 @pytest.mark.parametrize("offset_s", [0.2, -0.2])
 def test_pre_mission_brief_and_an_offset_clock(
-    vehicle, router, companion_process, offset_s: float
+    vehicle, zenoh_router_session, companion_process, offset_s: float
 ) -> None:
     """The one pre-mission message briefs the companion; with its clock 0.2 s ahead it waits
     for each slot's observation (the last slot's are unused), 0.2 s behind it keeps the slot's
     first observation (early) until its own slot begins; both still settle in the true slot."""
     v, srv = vehicle
-    session, endpoint = router
+    session, endpoint = zenoh_router_session
     tap = RadioTap(session, RUN)
     tap.start()
     sensor = OnboardSensor(session, v)
