@@ -33,7 +33,6 @@ from simhost.planner import table9_xy
 from simhost.sensor import SensorModel
 from simhost.sensor_service import SensorService
 from simhost.vehicle import Fleet
-from tests.support.ports import free_base_port
 
 pytestmark = pytest.mark.integration
 
@@ -41,22 +40,12 @@ RUN = "conductor-test"
 
 
 @pytest.fixture
-def fleet() -> Iterator[Fleet]:
-    f = Fleet(table9_xy(), base_port=free_base_port(10))
-    f.start()
-    try:
-        yield f
-    finally:
-        f.close()
-
-
-@pytest.fixture
 def simhost_side(
-    fleet: Fleet, zenoh_client: Callable[..., zenoh.Session]
+    table9_fleet: Fleet, zenoh_client: Callable[..., zenoh.Session]
 ) -> Iterator[tuple[SensorService, Conductor, EventLog]]:
     session = zenoh_client()
     events = EventLog()
-    vehicles = {v.drone_id: v for v in fleet.vehicles}
+    vehicles = {v.drone_id: v for v in table9_fleet.vehicles}
     sensor = SensorService(session, RUN, vehicles, SensorModel(seed=5), on_event=events)
     sensor.start()
     conductor = Conductor(
@@ -84,28 +73,28 @@ def _probe(session: zenoh.Session, k: int, req: ProbeRequest) -> tuple[Any, Any]
 
 
 def test_probe_reply_measured_where_vehicle_moved(
-    fleet: Fleet,
+    table9_fleet: Fleet,
     simhost_side: tuple[SensorService, Conductor, EventLog],
     zenoh_client: Callable[..., zenoh.Session],
 ) -> None:
     sensor, conductor, _ = simhost_side
-    _ready(conductor, fleet)
-    assert all(v.armed and v.mode == "GUIDED" for v in fleet.vehicles)
-    assert all(abs(v.altitude_m - 10.0) < 0.05 for v in fleet.vehicles)
+    _ready(conductor, table9_fleet)
+    assert all(v.armed and v.mode == "GUIDED" for v in table9_fleet.vehicles)
+    assert all(abs(v.altitude_m - 10.0) < 0.05 for v in table9_fleet.vehicles)
     ann = RoundAnnouncement(RUN, 0, (0, 1, 3), (2, 4, 5, 6, 7, 8, 9), "probe", 0, 5.0)
     tracks = sensor.begin_round(ann)
     companion = zenoh_client()
-    with MavlinkLink(fleet.url(2), source_system=3, source_component=191) as link:
+    with MavlinkLink(table9_fleet.url(2), source_system=3, source_component=191) as link:
         link.wait_vehicle(5.0)
         target = link.send_position_target(1.234567, -2.5, -10.0)  # north, east, down
         ok, err = _probe(companion, 2, ProbeRequest(2, 0, 1, target))
     assert err is None
     obs = decode(ok.payload.to_bytes(), BearingObservation)
     assert (obs.receiver, obs.round, obs.seq) == (2, 0, 1)
-    v2 = fleet[2]
+    v2 = table9_fleet[2]
     local = np.array([np.float32(target[1]), np.float32(target[0])], dtype=float)
     assert np.array_equal(v2.position_xy, v2.origin_xy + local)
-    pos = {k: fleet[k].position_xy for k in range(10)}
+    pos = {k: table9_fleet[k].position_xy for k in range(10)}
     by_track = {b.track: b.bearing_rad for b in obs.bearings}
     for lo, hi in ((0, 1), (0, 3), (1, 3)):
         got = by_track[tracks.track_of(hi)] - by_track[tracks.track_of(lo)]
@@ -115,12 +104,12 @@ def test_probe_reply_measured_where_vehicle_moved(
 
 
 def test_probe_requests_for_foreign_receiver_or_wrong_round_are_rejected(
-    fleet: Fleet,
+    table9_fleet: Fleet,
     simhost_side: tuple[SensorService, Conductor, EventLog],
     zenoh_client: Callable[..., zenoh.Session],
 ) -> None:
     sensor, conductor, events = simhost_side
-    _ready(conductor, fleet)
+    _ready(conductor, table9_fleet)
     sensor.begin_round(RoundAnnouncement(RUN, 4, (0, 1), tuple(range(2, 10)), "probe", 4, 5.0))
     companion = zenoh_client()
     here = tuple(float(x) for x in (0.0, 0.0, -10.0))
@@ -167,7 +156,7 @@ class FakeCompanions:
 
 
 def test_rounds_collect_reports_and_report_a_late_companion(
-    fleet: Fleet,
+    table9_fleet: Fleet,
     simhost_side: tuple[SensorService, Conductor, EventLog],
     zenoh_client: Callable[..., zenoh.Session],
 ) -> None:
@@ -201,7 +190,7 @@ def test_rounds_collect_reports_and_report_a_late_companion(
 
 
 def test_hook_points_see_every_put_and_every_round(
-    fleet: Fleet,
+    table9_fleet: Fleet,
     simhost_side: tuple[SensorService, Conductor, EventLog],
     zenoh_client: Callable[..., zenoh.Session],
 ) -> None:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -21,25 +21,13 @@ from protocol import keys
 from protocol.geometry import bearing_angle, wrap_pi
 from protocol.mavlink import MavlinkLink
 from protocol.messages import BearingObservation, RoundAnnouncement, decode
-from simhost.planner import table9_xy
 from simhost.sensor import SensorModel
 from simhost.sensor_service import SensorService
 from simhost.vehicle import Fleet
-from tests.support.ports import free_base_port
 
 pytestmark = pytest.mark.integration
 
 RUN = "snapshots-test"
-
-
-@pytest.fixture
-def fleet() -> Iterator[Fleet]:
-    f = Fleet(table9_xy(), base_port=free_base_port(10))
-    f.start()
-    try:
-        yield f
-    finally:
-        f.close()
 
 
 def _published(
@@ -74,12 +62,14 @@ def _published(
 
 
 def test_k_snapshots_arrive_in_one_observation_with_their_own_headings(
-    fleet: Fleet, zenoh_client: Callable[..., zenoh.Session], wait_until: Callable[..., object]
+    table9_fleet: Fleet,
+    zenoh_client: Callable[..., zenoh.Session],
+    wait_until: Callable[..., object],
 ) -> None:
-    raw, tracks = _published(fleet, zenoh_client(), zenoh_client(), 5, 6, wait_until)
+    raw, tracks = _published(table9_fleet, zenoh_client(), zenoh_client(), 5, 6, wait_until)
     obs = decode(raw, BearingObservation, n_drones=10)
     assert obs.seq == 0 and len(obs.snapshots) == 5 and len(obs.extra_snapshots or ()) == 4
-    pos = {k: fleet[k].position_xy for k in range(10)}
+    pos = {k: table9_fleet[k].position_xy for k in range(10)}
     first = {}
     for s, snap in enumerate(obs.snapshots):
         by_track = {b.track: b.bearing_rad for b in snap}
@@ -93,19 +83,21 @@ def test_k_snapshots_arrive_in_one_observation_with_their_own_headings(
 
 
 def test_one_snapshot_is_todays_message(
-    fleet: Fleet, zenoh_client: Callable[..., zenoh.Session], wait_until: Callable[..., object]
+    table9_fleet: Fleet,
+    zenoh_client: Callable[..., zenoh.Session],
+    wait_until: Callable[..., object],
 ) -> None:
-    raw, _ = _published(fleet, zenoh_client(), zenoh_client(), 1, 3, wait_until)
+    raw, _ = _published(table9_fleet, zenoh_client(), zenoh_client(), 1, 3, wait_until)
     obj = json.loads(raw)
     assert "extra_snapshots" not in obj
     assert list(obj) == ["schema", "type", "receiver", "round", "seq", "t_s", "bearings"]
 
 
-def test_hovering_vehicle_reports_and_is_measured_where_it_is(fleet: Fleet) -> None:
-    v = fleet[5]
+def test_hovering_vehicle_reports_and_is_measured_where_it_is(table9_fleet: Fleet) -> None:
+    v = table9_fleet[5]
     before = v.position_xy.copy()
     v.set_hold_error((0.3, -0.2), (0.05, 0.0))
-    with MavlinkLink(fleet.url(5), source_system=6, source_component=191) as link:
+    with MavlinkLink(table9_fleet.url(5), source_system=6, source_component=191) as link:
         link.wait_vehicle(5.0)
 
         def seen() -> bool:
