@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import AsyncIterator, Callable, Iterator
+from typing import Any
 
 import pytest
 
 from protocol import mavlink as mav
-from simhost.vehicle import Fleet
+from simhost.vehicle import Fleet, Personality
 from tests.support.ports import free_base_port
 
 pytestmark = pytest.mark.integration
@@ -22,34 +24,53 @@ from mavsdk.asyncio.plugins.offboard import OffboardAsync, PositionNedYaw  # noq
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync  # noqa: E402
 
 
-@pytest.fixture
-def guided_vehicle() -> Iterator[Fleet]:
-    fleet = Fleet([(30.0, 40.0)], base_port=free_base_port(1))
+@contextlib.contextmanager
+def _prepared(
+    prepare: Callable[[mav.MavlinkLink, Fleet], None], personality: Personality | None = None
+) -> Iterator[Fleet]:
+    """One simulated vehicle at (30, 40) that a ground-station link ran ``prepare`` on."""
+    fleet = Fleet([(30.0, 40.0)], base_port=free_base_port(1), personality=personality)
     fleet.start()
     gcs = mav.MavlinkLink(fleet.url(0), source_system=255, source_component=190, is_gcs=True)
     gcs.start()
     try:
         gcs.wait_vehicle(3.0)
-        assert gcs.set_mode("GUIDED") == 0
-        assert gcs.arm() == 0
-        assert gcs.takeoff(10.0) == 0
+        prepare(gcs, fleet)
         yield fleet
     finally:
         gcs.close()
         fleet.close()
 
 
-async def _fly(fleet: Fleet) -> dict[str, object]:
-    vehicle = fleet[0]
-    port = fleet.servers[0].port
+@contextlib.asynccontextmanager
+async def _autopilot(fleet: Fleet) -> AsyncIterator[Any]:
+    """MAVSDK, as a ground station, connected to the fleet's vehicle: its ``System``."""
     cfg = mavsdk_asyncio.Configuration.create_with_component_type(
         mavsdk_asyncio.ComponentType.GROUND_STATION
     )
-    out: dict[str, object] = {}
     async with mavsdk_asyncio.Mavsdk(cfg) as sdk:
-        await sdk.add_any_connection(f"tcpout://127.0.0.1:{port}")
+        await sdk.add_any_connection(f"tcpout://127.0.0.1:{fleet.servers[0].port}")
         system = await sdk.first_autopilot(timeout_s=10.0)
         assert system is not None, "MAVSDK did not discover the vehicle"
+        yield system
+
+
+def _guided_takeoff(gcs: mav.MavlinkLink, fleet: Fleet) -> None:
+    assert gcs.set_mode("GUIDED") == 0
+    assert gcs.arm() == 0
+    assert gcs.takeoff(10.0) == 0
+
+
+@pytest.fixture
+def guided_vehicle() -> Iterator[Fleet]:
+    with _prepared(_guided_takeoff) as fleet:
+        yield fleet
+
+
+async def _fly(fleet: Fleet) -> dict[str, object]:
+    vehicle = fleet[0]
+    out: dict[str, object] = {}
+    async with _autopilot(fleet) as system:
         out["sysid"] = await system.get_system_id()
         telemetry = TelemetryAsync(system)
 
@@ -105,18 +126,12 @@ def px4_hovering() -> Iterator[Fleet]:
     takeoff and hover steps; OFFBOARD is left to MAVSDK)."""
     from simhost.vehicle import PX4
 
-    fleet = Fleet([(30.0, 40.0)], base_port=free_base_port(1), personality=PX4())
-    fleet.start()
-    gcs = mav.MavlinkLink(fleet.url(0), source_system=255, source_component=190, is_gcs=True)
-    gcs.start()
-    try:
-        gcs.wait_vehicle(3.0)
+    def arm_and_hover(gcs: mav.MavlinkLink, fleet: Fleet) -> None:
         arm, takeoff, hover, _offboard = fleet.personality.prepare_steps(10.0, 5.0)
         assert arm.run(gcs) == 0 and takeoff.run(gcs) == 0 and hover.run(gcs) == 0
+
+    with _prepared(arm_and_hover, PX4()) as fleet:
         yield fleet
-    finally:
-        gcs.close()
-        fleet.close()
 
 
 async def _px4_offboard(fleet: Fleet) -> dict[str, object]:
@@ -124,16 +139,9 @@ async def _px4_offboard(fleet: Fleet) -> dict[str, object]:
     from mavsdk.asyncio.plugins.telemetry import FlightMode
 
     vehicle = fleet[0]
-    port = fleet.servers[0].port
-    cfg = mavsdk_asyncio.Configuration.create_with_component_type(
-        mavsdk_asyncio.ComponentType.GROUND_STATION
-    )
     out: dict[str, object] = {}
     loop = asyncio.get_running_loop()
-    async with mavsdk_asyncio.Mavsdk(cfg) as sdk:
-        await sdk.add_any_connection(f"tcpout://127.0.0.1:{port}")
-        system = await sdk.first_autopilot(timeout_s=10.0)
-        assert system is not None, "MAVSDK did not discover the vehicle"
+    async with _autopilot(fleet) as system:
         telemetry = TelemetryAsync(system)
         t0 = time.monotonic()
         while time.monotonic() - t0 < 5.0:  # the first value may predate the hover
