@@ -292,7 +292,10 @@ class Px4Fleet:
             st = link.state
             if st is not None and st.armed and v.altitude_m > 0.5:
                 break
-            if time.monotonic() > deadline or attempts >= 5:
+            # no attempt limit: under load PX4's health checks refuse arming for longer
+            # ("Arming denied: Resolve system health failures first", measured at load 6-13:
+            # 5 attempts were not enough); the boot deadline bounds the retries
+            if time.monotonic() > deadline:
                 raise self._fail(k, f"did not take off ({attempts} attempts)")
         t["takeoff_attempts"] = attempts
         climb_deadline = time.monotonic() + TAKEOFF_TIMEOUT_S
