@@ -53,6 +53,7 @@ class VehicleWatch:
         self._sent_count = 0
         self._last_sent_s: float | None = None  # when the link last sent a setpoint
         self._announced_altitude: float | None = None
+        self._reconnected = False  # the link was reopened since the vehicle was last ready
 
     @property
     def down_m(self) -> float | None:
@@ -77,8 +78,10 @@ class VehicleWatch:
                 rerequests=self._fc.counters_extra["stream_rerequests"],
             )
         r = self._fc.readiness()
-        if self._links.poll() and self.ready:  # a reconnection: read the vehicle again first
-            self._on_not_ready(Readiness("waiting_vehicle", "MAVLink link restored", None), now)
+        if self._links.poll():  # a reconnection: read the vehicle again first
+            self._reconnected = True
+            if self.ready:
+                self._on_not_ready(Readiness("waiting_vehicle", "MAVLink link restored", None), now)
         if r.ready and not self.ready:
             self._on_ready(r)
         elif not r.ready and self.ready:
@@ -156,7 +159,16 @@ class VehicleWatch:
         rate = self._fc.stream_rate_hz
         target = self._fc.current_target
         pos_ned = r.vehicle.position_ned if r.vehicle is not None else None
-        held = target is None or pos_ned is None or holds_target(pos_ned, target)
+        # Only after the link itself was lost and reopened is the last target checked against
+        # where the vehicle is: a pilot may have flown it meanwhile. A heartbeat gap on a live
+        # link (a loaded machine: the position read may predate the last target) keeps it.
+        held = (
+            not self._reconnected
+            or target is None
+            or pos_ned is None
+            or holds_target(pos_ned, target)
+        )
+        self._reconnected = False
         if target is not None and not self._left_guided and held:
             # Only the link was lost (a cut, a reconnect): the vehicle stayed armed in GUIDED,
             # holding the last target (seen there again); keep it and stream it again.
