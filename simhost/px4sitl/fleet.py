@@ -126,9 +126,13 @@ class Px4Fleet:
     def url(self, k: int) -> str:
         return self.gcs_url(k)
 
+    def spare_url(self, k: int) -> str:
+        """The instance's spare link (a user's ground station): PX4 sends to ``18370 + N``."""
+        return f"udpin:{self.host}:{self.ports(k).spare_remote}"
+
     def mavsdk_url(self, k: int) -> str:
-        """For a user's MAVSDK / QGroundControl: PX4's own GCS port of the instance (send to it)."""
-        return f"udpout://{self.host}:{self.ports(k).gcs_local}"
+        """The spare link in MAVSDK's spelling (it listens where PX4 sends, ``18370 + N``)."""
+        return f"udpin://{self.host}:{self.ports(k).spare_remote}"
 
     def companion_args(self, k: int) -> tuple[str, ...]:
         """The companion's hold altitude: the mission's, above the ground (home)."""

@@ -19,7 +19,9 @@ docs/sitl.md). Each instance runs in its own working directory (``eeprom/`` para
   station link (UDP listen ``18570 + N``, sends to ``18470 + N``: the conductor), the onboard
   link (listen ``14580 + N``, sends to ``14540 + N``: the companion; the stock script sends every
   N >= 10 to 14549, which would mix the companions), the SIH truth link (listen ``19450 + N``,
-  sends HIL_STATE_QUATERNION at 25 Hz to ``19410 + N``).
+  sends HIL_STATE_QUATERNION at 25 Hz to ``19410 + N``), a spare link for a user's ground station or
+  MAVSDK (listen ``18670 + N``, sends to ``18370 + N``). The ground station link sends HEARTBEAT
+  at 10 Hz (PX4's 1 Hz would time a mode change only to the second).
 * **Home** at the drone's formation start: ``PX4_HOME_LAT`` / ``PX4_HOME_LON`` (the start
   script's ``param set SIH_LOC_LAT0/LON0``: integers in 1e-7 degree on this build,
   :mod:`simhost.px4sitl.geodesy`); the ground altitude is PX4's default (``SIH_LOC_H0``).
@@ -101,6 +103,15 @@ class Px4Ports:
         return 14540 + self.n
 
     @property
+    def spare_local(self) -> int:
+        """A user's ground station or MAVSDK (PX4 listens here)."""
+        return 18670 + self.n
+
+    @property
+    def spare_remote(self) -> int:
+        return 18370 + self.n
+
+    @property
     def sih_local(self) -> int:
         return 19450 + self.n
 
@@ -116,6 +127,8 @@ class Px4Ports:
             self.onboard_remote,
             self.sih_local,
             self.sih_remote,
+            self.spare_local,
+            self.spare_remote,
         )
 
 
@@ -225,10 +238,14 @@ mavlink stream -r 20 -s POSITION_TARGET_LOCAL_NED -u {p.gcs_local}
 mavlink stream -r 4 -s GLOBAL_POSITION_INT -u {p.gcs_local}
 mavlink stream -r 2 -s EXTENDED_SYS_STATE -u {p.gcs_local}
 mavlink stream -r 1 -s HOME_POSITION -u {p.gcs_local}
+# 10 Hz: a mode change (the offboard-loss failsafe) is seen within 0.1 s, not 1 s
+mavlink stream -r 10 -s HEARTBEAT -u {p.gcs_local}
 # onboard link (the companion)
 mavlink start -x -u {p.onboard_local} -r 4000000 -f -m onboard -o {p.onboard_remote}
 mavlink stream -r 2 -s EXTENDED_SYS_STATE -u {p.onboard_local}
 mavlink stream -r 1 -s HOME_POSITION -u {p.onboard_local}
+# spare: a user's ground station or MAVSDK (listen {p.spare_local}, sends to {p.spare_remote})
+mavlink start -x -u {p.spare_local} -r 400000 -o {p.spare_remote}
 # SIH truth
 mavlink start -x -u {p.sih_local} -r 400000 -m custom -o {p.sih_remote}
 mavlink stream -r 25 -s HIL_STATE_QUATERNION -u {p.sih_local}
