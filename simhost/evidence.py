@@ -20,6 +20,32 @@ from protocol.formation_spec import parse_formation
 from protocol.geometry import PAPER_FORMATION, Formation
 
 FLOAT32_M = 1e-5  # float32 resolution of positions near 100 m is about 7.6e-6 m
+#: how far a real PX4 SITL (SIH) vehicle's EKF position may move across a fault and still be
+#: "no jump": its hover wanders about +-0.5 m at GPS grade (docs/sitl.md, measured)
+PX4_NO_JUMP_M = 1.0
+
+
+def real_autopilot(rep: dict[str, Any]) -> str | None:
+    """``"sitl"`` (ArduCopter) or ``"px4-sitl"`` when the mission flew a real autopilot, else
+    None: the built-in vehicles reproduce the plan to float32, real ones do not."""
+    v = (rep.get("config") or {}).get("vehicles")
+    return v if v in ("sitl", "px4-sitl") else None
+
+
+def plan_check(rep: dict[str, Any], checks: dict[str, bool]) -> None:
+    """ "live = plan every round" on the built-in vehicles; a real autopilot never reproduces the
+    ideal plan (it flies), so there the check is that every round completed (rows check their
+    own vehicle's move)."""
+    if real_autopilot(rep):
+        checks["real autopilot: every round completed"] = rep.get("complete") is True
+    else:
+        checks["live = plan every round"] = live_equals_plan(rep)
+
+
+def no_jump_m(rep: dict[str, Any]) -> float:
+    """The largest move across a fault that is not a jump: float32 on the built-in vehicles,
+    :data:`PX4_NO_JUMP_M` on real PX4, 0.15 m on real ArduCopter (its centimetre hold)."""
+    return {"px4-sitl": PX4_NO_JUMP_M, "sitl": 0.15}.get(real_autopilot(rep) or "", FLOAT32_M)
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,7 @@ from simhost.evidence import (
     actions_per_round,
     companion_events,
     crashes,
+    real_autopilot,
     tlog_distinct_targets,
     undisturbed_error_m,
 )
@@ -49,6 +50,7 @@ __all__ = [
     "evaluate",
     "full_cases",
     "markdown_table",
+    "px4_combined_case",
     "quick_cases",
     "run_case",
     "silent_cases",
@@ -260,6 +262,24 @@ def sitl_combined_case(binary: str, seed: int = 3, speedup: float = 3.0) -> Case
     return Case(f"sitl-faults-s{seed}", tuple(args.split()), rows, 300.0)
 
 
+def px4_combined_case(px4_dir: str, seed: int = 3) -> Case:
+    """The faults the PX4 way, in one mission on real PX4 SITL (SIH) (``--vehicles px4-sitl``;
+    the suite's budget: one fleet): six drones on ``circle:6:60`` from a random start, predict,
+    five rounds (seed 3's schedule: receivers FY04, FY05 | FY02-04 | FY02, FY04, FY05 | FY02-04
+    | FY02, FY03, FY05). Before round 1 FY03's setpoints are cut for 4 s (PX4's offboard-loss
+    failsafe) and a ground station switches FY04 to HOLD for 1 s and back; before round 2
+    MAVSDK takes FY04 and gives it back; before round 3 FY02's companion is killed for good
+    (PX4's failsafe holds it) and FY05's GPS is lost (SIM_GPS_USED 0); before round 4 a
+    ground station sends FY03 home (RTL)."""
+    args = (
+        f"--vehicles px4-sitl --px4-dir {px4_dir} --seed {seed} --formation circle:6:60 "
+        "--start random:0.1:3 --explore predict --rounds 5 --setpoint-loss 3@1:4 "
+        "--mode-change 4@1 --mavsdk-handover 4@2 --kill-companion 2@3 --gps-loss 5@3 --rtl 3@4"
+    )
+    rows = ("setpoint_loss", "mode_change", "mavsdk_handover", "kill_never_back", "gps_loss", "rtl")
+    return Case(f"px4-faults-s{seed}", tuple(args.split()), rows, 420.0)
+
+
 def run_case(case: Case, out: Path) -> CaseRun:
     """Run the case's mission (child process) in ``out`` and evaluate its rows."""
     out.mkdir(parents=True, exist_ok=True)
@@ -307,6 +327,7 @@ _TABLE_ORDER = (
     "gcs_streams",
     "mode_change",
     "setpoint_loss",
+    "mavsdk_handover",
     "rtl",
 )
 _ROWS = row_kinds()
@@ -353,7 +374,8 @@ def evaluate(kind: str, run: CaseRun) -> dict[str, Any]:
     final, undisturbed = row["final_error_m"], row["undisturbed_error_m"]
     fault, row_kind = _ROWS[kind]
     happened, times, bad_moves = fault.evaluate(kind, run, checks)
-    if row_kind.final_as_undisturbed:
+    if row_kind.final_as_undisturbed and not real_autopilot(rep):
+        # (a real autopilot never reproduces the float32 plan: its rows check their vehicle)
         checks["final error as undisturbed"] = (
             final is not None and final <= undisturbed + FLOAT32_M
         )

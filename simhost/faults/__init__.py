@@ -21,7 +21,10 @@ reliability checks), seeded and scheduled by round so a run can be repeated exac
 * ``--setpoint-loss K@R[:SECONDS]`` (:mod:`.setpoints`): vehicle K gets no setpoint for a while.
 * ``--sitl-wind SPD[:DIR[:TURB]]@R`` (:mod:`.sitl_wind`), ``--gps-glitch K@R:N,E``
   (:mod:`.gps_glitch`), ``--gps-loss K@R`` (:mod:`.gps_loss`): ArduPilot's simulator parameters
-  on real ArduCopter SITL vehicles (``--vehicles sitl``, docs/sitl.md).
+  on real ArduCopter SITL vehicles (``--vehicles sitl``, docs/sitl.md); ``--gps-loss`` also on
+  real PX4 (``--vehicles px4-sitl``: SIM_GPS_USED 0).
+* ``--mavsdk-handover K@R`` (:mod:`.mavsdk_handover`): MAVSDK takes real PX4 vehicle K and gives
+  it back (``--vehicles px4-sitl``).
 
 Flight-controller faults act through the conductor's ground-station links
 (:meth:`simhost.conductor.Conductor.gcs_link`) with the vehicles' personality's mode numbers
@@ -65,6 +68,7 @@ from simhost.faults.gps_glitch import GpsGlitch
 from simhost.faults.gps_loss import GpsLoss
 from simhost.faults.kill import KillCompanion
 from simhost.faults.late_start import LateStart
+from simhost.faults.mavsdk_handover import MavsdkHandover
 from simhost.faults.missed_slot import MissedSlot
 from simhost.faults.modes import ModeChange
 from simhost.faults.observations import ObservationFaults
@@ -95,6 +99,7 @@ FAULTS: tuple[type[Fault], ...] = (
     SitlWind,
     GpsGlitch,
     GpsLoss,
+    MavsdkHandover,
 )
 
 __all__ = [
@@ -114,6 +119,7 @@ __all__ = [
     "GpsLoss",
     "KillCompanion",
     "LateStart",
+    "MavsdkHandover",
     "MissedSlot",
     "ModeChange",
     "ObservationFaults",

@@ -1,6 +1,11 @@
-"""``--gps-loss K@ROUND``: before round ROUND, vehicle K's simulated GPS stops
-(``SIM_GPS1_ENABLE 0`` by PARAM_SET, confirmed) for the rest of the mission. ``--vehicles sitl``
-only.
+"""``--gps-loss K@ROUND``: before round ROUND, vehicle K's simulated GPS stops for the rest of
+the mission, by the simulator's own parameter (PARAM_SET, confirmed): ArduPilot's
+``SIM_GPS1_ENABLE 0`` (``--vehicles sitl``), PX4's ``SIM_GPS_USED 0`` (``--vehicles px4-sitl``:
+SIH's GPS, ``sensor_gps_sim``, reports no fix below 4 satellites). Real autopilots only.
+
+What PX4 does is measured in docs/sitl.md (the GPS fix lost, EKF2 dead-reckons, the commander's
+failsafe leaves OFFBOARD); the row checks the parameter was confirmed, the vehicle left its
+offboard mode by itself and the companion reported it.
 
 What ArduCopter does (measured, docs/sitl.md): EKF3 dead-reckons, loses absolute horizontal
 position after a few seconds (EKF_STATUS_REPORT flags), and its EKF failsafe (``FS_EKF_ACTION``
@@ -24,6 +29,8 @@ if TYPE_CHECKING:
     from simhost.evidence import CaseRun
     from simhost.faults.base import MissionSettings
 
+#: the simulator's parameter that stops the GPS, by backend (value 0; PX4's is an INT32)
+GPS_OFF = {"sitl": ("SIM_GPS1_ENABLE", 9), "px4-sitl": ("SIM_GPS_USED", 6)}
 WATCH_S = 60.0  # simulated seconds to watch the EKF and the mode after the loss (measured:
 # "EKF variance", "EKF Failsafe: changed to LAND Mode" 43 s after SIM_GPS1_ENABLE 0)
 
@@ -39,13 +46,16 @@ class GpsLoss(Fault):
 
     option: ClassVar[str] = "--gps-loss"
     metavar: ClassVar[str] = "K@ROUND"
-    help: ClassVar[str] = "SITL: vehicle K's GPS stops before ROUND (SIM_GPS1_ENABLE 0)"
+    help: ClassVar[str] = (
+        "SITL: vehicle K's GPS stops before ROUND (ArduPilot SIM_GPS1_ENABLE 0, PX4 SIM_GPS_USED 0)"
+    )
     repeatable: ClassVar[bool] = True
     sitl_only: ClassVar[bool] = True  # config key only when given (simhost.faults.config_values)
     plan_key: ClassVar[str] = "gps_loss"
     rows: ClassVar[dict[str, RowKind]] = {
         "gps_loss": RowKind(
-            "SITL GPS loss (SIM_GPS1_ENABLE 0): EKF failsafe, the companion stops",
+            "SITL GPS loss (SIM_GPS1_ENABLE / SIM_GPS_USED 0): the autopilot's failsafe, the "
+            "companion stops",
             final_as_undisturbed=False,
         ),
     }
@@ -69,10 +79,14 @@ class GpsLoss(Fault):
             return
         v = ctx.fleet[self.uav]
         link = ctx.conductor.gcs_link(self.uav)
+        backend = "px4-sitl" if getattr(ctx.fleet, "name", "") == "px4-sitl" else "sitl"
+        param, ptype = GPS_OFF[backend]
+        offboard = ctx.fleet.personality.offboard_mode  # GUIDED / OFFBOARD
+        lost_fn = getattr(v, "gps_lost", None) or (lambda: not v.ekf_ready())
         t0 = time.monotonic()
         err = None
         try:
-            set_params(link, self.uav, {"SIM_GPS1_ENABLE": 0.0})
+            set_params(link, self.uav, {param: 0.0}, param_type=ptype)
         except RuntimeError as exc:
             err = str(exc)
         speed = ctx.fleet.speedup
@@ -82,9 +96,9 @@ class GpsLoss(Fault):
         def watch() -> bool:  # EKF without absolute position, and the failsafe's mode
             nonlocal lost_s, mode_s
             now = (time.monotonic() - t0) * speed
-            if lost_s is None and not v.ekf_ready():
+            if lost_s is None and lost_fn():
                 lost_s = now
-            if mode_s is None and link.state is not None and link.state.mode != "GUIDED":
+            if mode_s is None and link.state is not None and link.state.mode != offboard:
                 mode_s = now
             return mode_s is not None
 
@@ -97,9 +111,11 @@ class GpsLoss(Fault):
             "gps_loss",
             uav=self.uav,
             round=r,
+            param=param,
+            offboard_mode=offboard,
             error=err,
             ekf_lost_abs_position_after_s=lost_s,
-            ekf_flags=v.ekf_flags,
+            ekf_flags=getattr(v, "ekf_flags", None),
             mode=mode,
             mode_after_s=mode_s,
             statustext=list(v.statustext)[-5:],
@@ -111,14 +127,17 @@ class GpsLoss(Fault):
     @classmethod
     def evaluate(cls, row: str, run: CaseRun, checks: dict[str, bool]) -> Evidence:
         evs = run.fault_events("gps_loss")
-        checks["SIM_GPS1_ENABLE 0 confirmed"] = bool(evs) and all(e["error"] is None for e in evs)
-        checks["EKF failsafe: the vehicle left GUIDED by itself"] = all(
-            e["mode"] not in (None, "GUIDED") for e in evs
+        checks["the GPS parameter (SIM_GPS1_ENABLE / SIM_GPS_USED) 0 confirmed"] = bool(
+            evs
+        ) and all(e["error"] is None for e in evs)
+        checks["failsafe: the vehicle left its offboard mode by itself"] = all(
+            e["mode"] not in (None, e.get("offboard_mode", "GUIDED")) for e in evs
         )
         checks["companion reported failsafe"] = all(e["companion_saw"] for e in evs)
         happened = "; ".join(
-            f"FY{e['uav']:02d} GPS off before round {e['round']}: EKF flags without absolute "
-            f"position after {_s(e['ekf_lost_abs_position_after_s'])}, {e['mode']} after "
+            f"FY{e['uav']:02d} GPS off ({e.get('param', 'SIM_GPS1_ENABLE')} 0) before round "
+            f"{e['round']}: position (EKF flags / GPS fix) lost after "
+            f"{_s(e['ekf_lost_abs_position_after_s'])}, {e['mode']} after "
             f"{_s(e['mode_after_s'])} (simulated; STATUSTEXT {'; '.join(e['statustext'][-2:])}); "
             f"companion {e['companion_state']}: {e['companion_detail']}"
             for e in evs

@@ -122,7 +122,28 @@ class KillCompanion(Fault):
         absent = set(rep["summary"].get("companions_absent", []))
         checks["killed"] = bool(kills)
         checks["the report names the absent companion"] = absent == gone and bool(gone)
-        if (rep.get("config") or {}).get("vehicles") == "sitl":
+        vehicles = (rep.get("config") or {}).get("vehicles")
+        if vehicles == "px4-sitl":
+            # real PX4: the dead companion's setpoints stop, so PX4's own offboard-loss failsafe
+            # (COM_OF_LOSS_T, then Hold) takes the vehicle, which holds where it was
+            modes = {e["uav"]: (rep.get("sitl") or {}).get(str(e["uav"]), {}).get("modes", [])
+                     for e in kills}  # fmt: skip
+            checks[
+                "PX4's offboard-loss failsafe took the orphaned vehicle (OFFBOARD, then Hold)"
+            ] = all(m.count("OFFBOARD") >= 1 and m[-1] == "AUTO.LOITER" for m in modes.values())
+            import numpy as np
+
+            drift = [
+                float(np.hypot(*(np.asarray(r["live_xy"][e["uav"]]) - np.asarray(
+                    rep["rounds"][max(e["round"] - 1, 0)]["live_xy"][e["uav"]]))))
+                for e in kills
+                for r in rep["rounds"]
+                if r["round"] >= e["round"]
+            ]  # fmt: skip
+            checks["it holds where it was (truth within 1.0 m: GPS-grade hover)"] = (
+                max(drift, default=0.0) <= 1.0
+            )
+        elif vehicles == "sitl":
             # real ArduCopter never matches the plan to float32; what matters there is what
             # GUID_TIMEOUT does: it concerns velocity/attitude targets, a position target is held
             import numpy as np

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from protocol import mavlink as mav
-from simhost.evidence import FLOAT32_M, live_equals_plan
+from simhost.evidence import no_jump_m, plan_check
 from simhost.faults.base import Evidence, Fault, FaultContext, MissionSettings, RowKind
 from simhost.faults.spec import check_drone_round
 from simhost.faults.vehicle_ops import (
@@ -110,12 +110,13 @@ class ModeChange(Fault):
             e["companion_saw"] and e["mode"] in (e["companion_detail"] or "") for e in evs
         )
         checks["companion resumed"] = all(e["companion_resumed"] for e in evs)
-        checks["no jump"] = all(e["moved_m"] <= FLOAT32_M for e in evs)
-        checks["live = plan every round"] = live_equals_plan(run.rep)
+        jump = no_jump_m(run.rep)
+        checks[f"no jump (moved <= {jump:g} m)"] = all(e["moved_m"] <= jump for e in evs)
+        plan_check(run.rep, checks)
         happened = "; ".join(
             f"FY{e['uav']:02d} {e['mode']}: companion saw it after {e['companion_saw_after_s']} s "
             f"({e['companion_state']}), {e['back_to']} accepted after {e['back_after_s']} s, "
             f"resumed after {e['companion_resumed_after_s']} s, moved {e['moved_m']:.1e} m"
             for e in evs
         )
-        return Evidence(happened, len(evs), sum(e["moved_m"] > FLOAT32_M for e in evs))
+        return Evidence(happened, len(evs), sum(e["moved_m"] > jump for e in evs))

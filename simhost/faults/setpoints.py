@@ -2,8 +2,11 @@
 SET_POSITION_TARGET_LOCAL_NED for SECONDS (1.5 s by default): the companion's stream is cut on
 the way (a radio drop-out of one direction), the companion does not know.
 
-PX4 leaves OFFBOARD 0.5 s after the last setpoint for its offboard-loss failsafe (AUTO.LOITER,
-Hold) and the companion must report that its vehicle left OFFBOARD; when the cut ends the ground
+PX4 leaves OFFBOARD after the last setpoint for its offboard-loss failsafe (AUTO.LOITER, Hold:
+0.5 s on the built-in personality, COM_OF_LOSS_T 1.0 s on real PX4 SITL, where the record also
+has ``failsafe_after_last_setpoint_s``: from the last setpoint the relay forwarded to the mode
+change on the ground station's 10 Hz HEARTBEAT) and the companion must report that its vehicle
+left OFFBOARD; when the cut ends the ground
 station asks for OFFBOARD again (accepted once the companion's pre-offboard setpoints streamed
 1 s) and the companion resumes where the vehicle held. ArduCopter holds its last position target
 indefinitely: it stays in GUIDED and nothing happens. Either way the mission equals its plan.
@@ -16,7 +19,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from protocol import mavlink as mav
-from simhost.evidence import FLOAT32_M, live_equals_plan
+from simhost.evidence import no_jump_m, plan_check, real_autopilot
 from simhost.faults.base import Evidence, Fault, FaultContext, FaultSpecError, RowKind
 from simhost.faults.spec import check_drone_round
 from simhost.faults.vehicle_ops import (
@@ -32,6 +35,9 @@ if TYPE_CHECKING:
     from simhost.faults.base import MissionSettings
 
 DEFAULT_S = 1.5
+#: the offboard-loss failsafe within this long of the last setpoint: the built-in personality
+#: 0.5 s (+0.2 s); real PX4 SITL COM_OF_LOSS_T 1.0 s (+0.5 s: heartbeat, scheduling under load)
+LEFT_WITHIN_S = {None: 0.7, "px4-sitl": 1.5}
 
 
 @dataclass
@@ -82,9 +88,17 @@ class SetpointLoss(Fault):
         server.inbound_filter = lambda msg: (
             msg.get_msgId() != mav.MSG_ID_SET_POSITION_TARGET_LOCAL_NED
         )
+        n_modes = len(getattr(v, "mode_changes", ()))
         left = ctx.wait(lambda: v.mode != mode0, self.seconds)
-        left_after_s = round(time.monotonic() - t0, 3) if left else None
+        t_left = time.monotonic()
+        left_after_s = round(t_left - t0, 3) if left else None
         mode_after = v.mode
+        # real PX4: from the last setpoint the relay forwarded to the heartbeat with the new mode
+        changes = list(getattr(v, "mode_changes", ()))[n_modes:]
+        t_last = getattr(server, "last_setpoint_monotonic", None)
+        failsafe_s = None
+        if left and t_last is not None:
+            failsafe_s = round((changes[0][0] if changes else t_left) - t_last, 3)
         saw = saw_s = state = detail = None
         if left:
             saw, saw_s, state, detail = wait_companion(
@@ -111,7 +125,9 @@ class SetpointLoss(Fault):
             mode_before=mode0,
             left_offboard=left,
             left_after_s=left_after_s,
+            failsafe_after_last_setpoint_s=failsafe_s,
             mode_after=mode_after,
+            statustext=list(getattr(v, "statustext", ()))[-4:],
             companion_saw=saw,
             companion_saw_after_s=saw_s,
             companion_state=state,
@@ -129,8 +145,15 @@ class SetpointLoss(Fault):
         checks["setpoints dropped"] = bool(evs) and all(e["dropped"] > 0 for e in evs)
         px4 = [e for e in evs if e["autopilot"] == "px4"]
         others = [e for e in evs if e["autopilot"] != "px4"]
-        checks["PX4 left OFFBOARD within 0.5 s of the last setpoint (+0.2 s)"] = all(
-            e["left_offboard"] and e["left_after_s"] <= 0.7 for e in px4
+        real = real_autopilot(run.rep)
+        within = LEFT_WITHIN_S.get(real, LEFT_WITHIN_S[None])
+
+        def after(e: dict) -> float:
+            s = e.get("failsafe_after_last_setpoint_s")
+            return e["left_after_s"] if s is None else s
+
+        checks[f"PX4 left OFFBOARD within {within:g} s of the last setpoint"] = all(
+            e["left_offboard"] and after(e) <= within for e in px4
         )
         checks["the companion reported it"] = all(
             e["companion_saw"] and "left OFFBOARD" in (e["companion_detail"] or "") for e in px4
@@ -139,13 +162,15 @@ class SetpointLoss(Fault):
             e["reengaged"] and e["companion_resumed"] for e in px4
         )
         checks["ArduCopter stayed in GUIDED"] = all(not e["left_offboard"] for e in others)
-        checks["no jump"] = all(e["moved_m"] <= FLOAT32_M for e in evs)
-        checks["live = plan every round"] = live_equals_plan(run.rep)
+        jump = no_jump_m(run.rep)
+        checks[f"no jump (moved <= {jump:g} m)"] = all(e["moved_m"] <= jump for e in evs)
+        plan_check(run.rep, checks)
         happened = "; ".join(
             f"FY{e['uav']:02d} ({e['autopilot']}) {e['dropped']} setpoints dropped in "
             f"{e['seconds']} s: "
             + (
-                f"left {e['mode_before']} for {e['mode_after']} after {e['left_after_s']} s, "
+                f"left {e['mode_before']} for {e['mode_after']} {after(e)} s after the last "
+                "setpoint, "
                 f"companion reported it after {e['companion_saw_after_s']} s, re-engaged after "
                 f"{e['reengaged_after_s']} s"
                 if e["left_offboard"]
@@ -154,4 +179,4 @@ class SetpointLoss(Fault):
             + f", moved {e['moved_m']:.1e} m"
             for e in evs
         )
-        return Evidence(happened, len(evs), sum(e["moved_m"] > FLOAT32_M for e in evs))
+        return Evidence(happened, len(evs), sum(e["moved_m"] > jump for e in evs))

@@ -53,4 +53,6 @@ class DroneRoundFault(Fault):
 def need_sitl(option: str, cfg: Any) -> None:
     """FaultSpecError unless the mission flies SITL vehicles."""
     if getattr(cfg.fleet, "sitl", None) is None:
-        raise FaultSpecError(f"{option} acts on ArduPilot's simulator: it needs --vehicles sitl")
+        raise FaultSpecError(
+            f"{option} acts on the autopilot's simulator: it needs --vehicles sitl or px4-sitl"
+        )

@@ -284,17 +284,21 @@ class Px4Fleet:
             attempts += 1
             self._command(k, "arm", lambda: link.arm(timeout_s=2.0), deadline)
             t["armed_s"] = time.monotonic() - self._t_start
+
+            def armed() -> bool:
+                st = link.state
+                return st is not None and st.armed
+
+            # the COMMAND_ACK comes before the HEARTBEAT that says armed: without this wait the
+            # climb check below saw "not armed" at once and burnt the attempts (measured)
+            v.wait(armed, 5.0)
             self._command(k, "takeoff", lambda: self._takeoff(k, home_amsl + altitude_m), deadline)
 
-            def climbing() -> bool:
-                st = link.state
-                return st is not None and (
-                    not st.armed or v.landed_state in (2, 3) or v.altitude_m > 1.0
-                )
+            def climbing() -> bool:  # above 0.5 m, or disarmed by itself
+                return not armed() or v.altitude_m > 0.5
 
             v.wait(climbing, max(1.0, min(20.0, deadline - time.monotonic())))
-            st = link.state
-            if st is not None and st.armed and v.altitude_m > 0.5:
+            if armed() and v.altitude_m > 0.5:
                 break
             if time.monotonic() > deadline or attempts >= 5:
                 raise self._fail(k, f"did not take off ({attempts} attempts)")

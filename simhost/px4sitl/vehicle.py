@@ -40,6 +40,7 @@ MSG_HOME_POSITION = 242
 MSG_GLOBAL_POSITION_INT = 33
 MSG_HEARTBEAT = 0
 MSG_POSITION_TARGET_LOCAL_NED = 85
+MSG_GPS_RAW_INT = 24
 
 #: measured (6 vehicles, load 45 on 2 cores): after a 4.4 m move the EKF position is within
 #: 0.28 m of the target after 4.7 s and then wanders 0.02-0.45 m about it at 0.1-0.33 m/s (EKF
@@ -77,6 +78,7 @@ class Px4Vehicle(SitlVehicle):
         self.truth_messages = 0
         self.mode: str | None = None
         self.mode_changes: list[tuple[float, str]] = []  # (monotonic, mode): for faults
+        self.gps_fix_type: int | None = None  # GPS_RAW_INT (the simulated receiver's fix)
         truth.add_listener(self._on_truth)
 
     # ---- readers ---------------------------------------------------------------------------
@@ -116,6 +118,8 @@ class Px4Vehicle(SitlVehicle):
                 self.global_position_seen = True
                 self.global_xy = np.array(self.geo.xy_of_latlon_e7(float(msg.lat), float(msg.lon)))
                 self._cond.notify_all()
+        elif mid == MSG_GPS_RAW_INT:
+            self.gps_fix_type = int(msg.fix_type)
         elif mid == MSG_HEARTBEAT:
             st = self.link.state
             mode = None if st is None else st.mode
@@ -144,6 +148,10 @@ class Px4Vehicle(SitlVehicle):
 
     def ekf_ready(self) -> bool:  # the ArduCopter fleet's name for it
         return self.ready()
+
+    def gps_lost(self) -> bool:
+        """The simulated GPS reports no 3D fix (GPS_RAW_INT fix_type < 3; ``--gps-loss``)."""
+        return self.gps_fix_type is not None and self.gps_fix_type < 3
 
     @property
     def ground_down_m(self) -> float:

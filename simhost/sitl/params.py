@@ -21,9 +21,13 @@ def _name(msg: Any) -> str:
     return (n if isinstance(n, str) else n.decode()).rstrip("\x00")
 
 
-def set_params(link: Any, k: int, values: dict[str, float], timeout_s: float = 5.0) -> dict:
+def set_params(
+    link: Any, k: int, values: dict[str, float], timeout_s: float = 5.0, param_type: int = 9
+) -> dict:
     """PARAM_SET each ``name: value`` on drone ``k``'s link until its PARAM_VALUE echoes the
-    value; ``{name: confirmed value}`` (ParamError naming the first unconfirmed)."""
+    value; ``{name: confirmed value}`` (ParamError naming the first unconfirmed).
+    ``param_type`` 9 is REAL32 (ArduPilot takes every value so); PX4 checks the type, and its
+    INT32 parameters travel bytewise in the float field (0 is 0.0 either way)."""
     got: dict[str, float] = {}
     cond = threading.Condition()
 
@@ -43,7 +47,7 @@ def set_params(link: Any, k: int, values: dict[str, float], timeout_s: float = 5
                 1,
                 name.encode(),
                 float(value),
-                9,  # MAV_PARAM_TYPE_REAL32
+                param_type,  # 9 MAV_PARAM_TYPE_REAL32, 6 INT32
             )
             link.send_bytes(pkt)
             with cond:

@@ -1,74 +1,89 @@
-"""Whole missions on the real PX4 SITL (SIH) (``emcon-simhost mission --vehicles px4-sitl``).
+"""A whole mission on the real PX4 SITL (SIH) with the faults the PX4 way, as reliability rows
+(``emcon-simhost mission --vehicles px4-sitl``; ``simhost.reliability.px4_combined_case``).
+
+One mission for the suite's budget: six PX4 on ``circle:6:60`` from a random start, predict, five
+rounds; FY03's setpoints cut (PX4's own offboard-loss failsafe, reported by the companion), a
+ground station's HOLD and back on FY04, MAVSDK taking FY04 and giving it back, FY02's companion
+killed for good, FY05's GPS lost through SIH's SIM_GPS_USED, FY03 sent home (RTL). Every row's
+checks must pass; every OFFBOARD setpoint PX4 applied is at the mission altitude above the
+ground; no PX4 process and no ``/tmp/px4-*`` file of the mission is left.
 
 The real build only (``$EMCON_PX4_DIR`` or ``../shared/px4/``; skipped, saying why, when
 absent). PX4 listens on every interface: as root the mission runs in a private network
-namespace (``--px4-netns``); elsewhere it runs on the host's loopback and the test says so.
-CPU: six PX4 instances at nice 19 take about 60 % of one core together (docs/sitl.md); the
-figures of docs/sitl.md come from 15-round runs of the same command.
+namespace (``--px4-netns``); elsewhere on the host's loopback, and the test says so. CPU: six
+PX4 instances at nice 19 take about 60 % of one core together (docs/sitl.md, "Measured (PX4
+SITL)"); the 15-round figures there come from ``benchmarks/px4_mission.py``.
 """
 
 from __future__ import annotations
 
-import json
+import glob
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
+from simhost.evidence import Case
 from simhost.px4sitl.netns import unavailable as netns_unavailable
+from simhost.reliability import px4_combined_case, run_case
 from tests.support.px4 import assert_none_left, px4_dir
 
-pytestmark = pytest.mark.simulation
+pytestmark = [pytest.mark.simulation, pytest.mark.slow]
 
 
-def _mission(out: Path, *extra: str, timeout_s: float) -> tuple[subprocess.CompletedProcess, dict]:
-    from simhost.ports import free_port
+def _px4_in(folder: Path) -> list[str]:
+    """PX4 processes whose working directory is under ``folder`` (any left by this test)."""
+    out = []
+    for pid in os.listdir("/proc"):
+        if not pid.isdigit():
+            continue
+        try:
+            exe = os.readlink(f"/proc/{pid}/exe")
+            cwd = os.readlink(f"/proc/{pid}/cwd")
+        except OSError:
+            continue
+        if Path(exe).name == "px4" and cwd.startswith(str(folder)):
+            out.append(pid)
+    return out
 
+
+@pytest.mark.timeout(480)
+def test_px4_faults_the_px4_way_are_passing_rows(tmp_path: Path) -> None:
+    case = px4_combined_case(str(px4_dir()))
     why = netns_unavailable()
-    netns = () if why else ("--px4-netns",)
     if why:
         print(f"PX4 mission on the host's loopback, not isolated: {why}")
-    cmd = [
-        sys.executable, "-m", "simhost.cli", "mission",
-        "--vehicles", "px4-sitl", "--px4-dir", str(px4_dir()), *netns,
-        "--zenoh-listen", f"tcp/127.0.0.1:{free_port()}",
-        "--out", str(out), "--run", f"px4t{os.getpid()}", *extra,
-    ]  # fmt: skip
-    p = subprocess.run(["nice", "-n", "5", *cmd], capture_output=True, text=True, timeout=timeout_s)
-    rep_path = out / "report.json"
-    assert rep_path.is_file(), f"no report (exit {p.returncode}): {p.stderr[-3000:]}"
-    return p, json.loads(rep_path.read_text())
+    else:
+        case = Case(case.name, (*case.args, "--px4-netns"), case.rows, case.timeout_s)
+    tmp_before = set(glob.glob("/tmp/px4-*")) | set(glob.glob("/tmp/px4_*"))
+    run = run_case(case, tmp_path / "m")
+    rep = run.report
+    assert rep is not None, f"no report (exit {run.returncode}): {run.stderr[-3000:]}"
+    # nothing of the mission left: its processes, its /tmp files
+    assert_none_left(rep)
+    assert not _px4_in(tmp_path), f"PX4 processes left behind: {_px4_in(tmp_path)}"
+    tmp_after = set(glob.glob("/tmp/px4-*")) | set(glob.glob("/tmp/px4_*"))
+    instances = {str(r["instance"]) for r in rep["sitl"].values()}
+    new = {p for p in tmp_after - tmp_before if p.rsplit("-", 1)[-1] in instances}
+    assert not new, f"/tmp files of the mission left behind: {sorted(new)}"
 
-
-@pytest.mark.timeout(300)
-def test_six_px4_fly_predict_and_survive_an_offboard_loss(tmp_path: Path) -> None:
-    """6 PX4 on circle:6:60 from a random start, predict, 3 rounds; before round 2 FY03's
-    setpoints are cut on the way for 4 s: PX4's own offboard-loss failsafe (COM_OF_LOSS_T 1 s,
-    then Hold) is seen by the conductor and reported by the companion, and the ground station
-    re-engages OFFBOARD."""
-    p, rep = _mission(
-        tmp_path / "m",
-        "--formation", "circle:6:60", "--explore", "predict", "--rounds", "3",
-        "--setpoint-loss", "3@1:4",
-        timeout_s=280,
-    )  # fmt: skip
-    s = rep["summary"]
-    assert s["rounds_completed"] == 3, p.stderr[-2000:]
     assert rep["config"]["vehicles"] == "px4-sitl"
+    assert rep["summary"]["rounds_completed"] == 5, run.stderr[-2000:]
     px = rep["px4_summary"]
-    # every setpoint PX4 applied in OFFBOARD was at the mission altitude above the ground
     assert px["setpoints_at_mission_altitude"], px["setpoint_altitudes_m"]
-    assert s["altitude_ok"], s["altitude_problem"]
     for r in rep["sitl"].values():
         assert r["modes"][:4] == ["AUTO.LOITER", "AUTO.TAKEOFF", "AUTO.LOITER", "OFFBOARD"]
-        assert abs(r["true_altitude_m"] - 10.0) < 1.5  # truth above the ground it booted on
+
+    # the offboard-loss failsafe: PX4's own, timed from the last setpoint, and reported
     (ev,) = [e for e in rep["faults"]["events"] if e["fault"] == "setpoint_loss"]
-    assert ev["dropped"] > 0
-    assert ev["left_offboard"] and ev["mode_before"] == "OFFBOARD"
-    assert 0.8 <= ev["left_after_s"] <= 3.0  # COM_OF_LOSS_T = 1 s, seen on the next heartbeat
-    assert ev["mode_after"] == "AUTO.LOITER"  # the failsafe: Hold
-    assert ev["companion_saw"] and "left OFFBOARD for AUTO.LOITER" in ev["companion_detail"]
-    assert ev["reengaged"] and ev["companion_resumed"]
-    assert_none_left(rep)
+    assert ev["dropped"] > 0 and ev["mode_before"] == "OFFBOARD"
+    assert ev["mode_after"] == "AUTO.LOITER"  # COM_OBL_RC_ACT without RC: Hold
+    assert 0.8 <= ev["failsafe_after_last_setpoint_s"] <= 1.5  # COM_OF_LOSS_T = 1 s
+    assert "left OFFBOARD for AUTO.LOITER" in ev["companion_detail"]
+    # MAVSDK drove FY04 and the companion reported the mode change
+    (mv,) = [e for e in rep["faults"]["events"] if e["fault"] == "mavsdk_handover"]
+    assert mv["sysid"] == 5 and mv["mode_seen"] == "OFFBOARD", mv
+    assert "AUTO.LOITER" in (mv["companion_detail"] or ""), mv
+
+    failed = {r["row"]: [k for k, ok in r["checks"].items() if not ok] for r in run.rows}
+    assert all(not v for v in failed.values()), (failed, [r["happened"] for r in run.rows])
