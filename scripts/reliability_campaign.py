@@ -7,9 +7,11 @@ on loopback) with seeded fault options; see :mod:`simhost.faults` and :mod:`simh
     .venv/bin/python scripts/reliability_campaign.py --quick    # the fast half (as in CI)
     .venv/bin/python scripts/reliability_campaign.py --quick --no-write --out /tmp/rc
     .venv/bin/python scripts/reliability_campaign.py --silent   # the timing faults (silent)
+    .venv/bin/python scripts/reliability_campaign.py --px4 ../shared/px4   # PX4 SITL, one mission
 
 The table goes between ``<!-- campaign:begin -->`` and ``<!-- campaign:end -->`` in the document
-(``--doc``; with ``--silent``, between ``<!-- silent-campaign:begin -->`` and its end marker);
+(``--doc``; with ``--silent``, between ``<!-- silent-campaign:begin -->`` and its end marker;
+``--sitl`` and ``--px4`` likewise ``sitl-campaign`` and ``px4-campaign``);
 every row, with every check, is also written to ``OUT/campaign.json`` (``silent-campaign.json``).
 Exit code 0 when every row passed, 1 otherwise.
 """
@@ -26,6 +28,7 @@ from pathlib import Path
 from simhost.reliability import (
     full_cases,
     markdown_table,
+    px4_combined_case,
     quick_cases,
     run_case,
     silent_cases,
@@ -35,6 +38,7 @@ from simhost.reliability import (
 BEGIN, END = "<!-- campaign:begin -->", "<!-- campaign:end -->"
 SILENT_BEGIN, SILENT_END = "<!-- silent-campaign:begin -->", "<!-- silent-campaign:end -->"
 SITL_BEGIN, SITL_END = "<!-- sitl-campaign:begin -->", "<!-- sitl-campaign:end -->"
+PX4_BEGIN, PX4_END = "<!-- px4-campaign:begin -->", "<!-- px4-campaign:end -->"
 
 
 def write_table(doc: Path, text: str, begin: str = BEGIN, end: str = END) -> None:
@@ -57,6 +61,11 @@ def main(argv: list[str] | None = None) -> int:
         metavar="BINARY",
         help="only the faults on real ArduCopter SITL, flown by BINARY (docs/sitl.md)",
     )
+    p.add_argument(
+        "--px4",
+        metavar="DIR",
+        help="only the faults on real PX4 SITL (SIH) from the build in DIR, one mission",
+    )
     p.add_argument("--seeds", default="3,1,6", help="seeds of the full campaign [3,1,6]")
     p.add_argument("--out", default="out/reliability", help="mission outputs [out/reliability]")
     p.add_argument("--doc", default="docs/reliability.md", help="document to write the table in")
@@ -69,6 +78,9 @@ def main(argv: list[str] | None = None) -> int:
     elif args.sitl:
         seeds = (3,)
         cases = sitl_cases(args.sitl, seeds[0])
+    elif args.px4:
+        seeds = (3,)
+        cases = [px4_combined_case(args.px4, seeds[0])]
     else:
         cases = quick_cases(seeds[0]) if args.quick else full_cases(seeds)
     out = Path(args.out)
@@ -93,6 +105,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.silent
         else " --sitl BINARY"
         if args.sitl
+        else " --px4 DIR"
+        if args.px4
         else ""
     )
     stamp = (
@@ -107,6 +121,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.silent
         else "sitl-campaign.json"
         if args.sitl
+        else "px4-campaign.json"
+        if args.px4
         else "campaign.json"
     )
     (out / name).write_text(json.dumps(rows, indent=1, default=str))
@@ -115,6 +131,8 @@ def main(argv: list[str] | None = None) -> int:
             write_table(Path(args.doc), text, SILENT_BEGIN, SILENT_END)
         elif args.sitl:
             write_table(Path(args.doc), text, SITL_BEGIN, SITL_END)
+        elif args.px4:
+            write_table(Path(args.doc), text, PX4_BEGIN, PX4_END)
         else:
             write_table(Path(args.doc), text)
     return 0 if all(r["passed"] for r in rows) else 1
