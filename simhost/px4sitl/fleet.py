@@ -292,7 +292,13 @@ class Px4Fleet:
             # the COMMAND_ACK comes before the HEARTBEAT that says armed: without this wait the
             # climb check below saw "not armed" at once and burnt the attempts (measured)
             v.wait(armed, 5.0)
-            self._command(k, "takeoff", lambda: self._takeoff(k, home_amsl + altitude_m), deadline)
+            # PX4 sets home again at arming (its altitude moved by up to 1.9 m, measured: the
+            # takeoff to the old home + 10 m hovered at 11.87 m): the next HOME_POSITION (1 Hz)
+            n_home = v.home_messages
+            if v.wait(lambda n=n_home: v.home_messages > n, 1.5):
+                home_amsl = self._home_amsl_m(k)
+            amsl = home_amsl + altitude_m
+            self._command(k, "takeoff", lambda a=amsl: self._takeoff(k, a), deadline)
 
             def climbing() -> bool:  # above 0.5 m, or disarmed by itself
                 return not armed() or v.altitude_m > 0.5
@@ -310,7 +316,8 @@ class Px4Fleet:
             return (
                 st is not None
                 and st.mode == "AUTO.LOITER"
-                and abs(v.altitude_m - altitude_m) < 0.5
+                # near the altitude: DO_REPOSITION below sets it exactly above the current home
+                and abs(v.altitude_m - altitude_m) < 2.5
                 and v.landed_state == 2  # IN_AIR
             )
 

@@ -50,6 +50,8 @@ PX4_SETTLE_ALT_M = 0.5
 PX4_SETTLE_EKF_SPEED_M_S = 0.5
 PX4_SETTLE_TRUE_SPEED_M_S = 0.6
 PX4_SETTLE_DWELL_S = 1.0
+#: POSITION_TARGET_LOCAL_NED ignored this long after the switch to OFFBOARD (PX4's own setpoint)
+OFFBOARD_SETTLING_IN_S = 0.5
 
 
 class Px4Vehicle(SitlVehicle):
@@ -72,6 +74,7 @@ class Px4Vehicle(SitlVehicle):
         self.home_down_m: float | None = None
         self.home_e7: tuple[int, int] | None = None
         self.home_amsl_m: float | None = None
+        self.home_messages = 0  # HOME_POSITION received (PX4 sets home again at arming)
         self.global_position_seen = False
         self.global_xy = np.full(2, np.nan)  # the EKF's global position, formation frame
         self.boot_truth_xy: np.ndarray | None = None  # the first truth (SIH's home)
@@ -102,8 +105,14 @@ class Px4Vehicle(SitlVehicle):
 
     def _on_message(self, msg: Any) -> None:
         mid = msg.get_msgId()
-        if mid == MSG_POSITION_TARGET_LOCAL_NED and self.mode != "OFFBOARD":
-            return  # the takeoff's own setpoints: not the companion's targets
+        if mid == MSG_POSITION_TARGET_LOCAL_NED and (
+            self.mode != "OFFBOARD"
+            or time.monotonic() - self.mode_changes[-1][0] < OFFBOARD_SETTLING_IN_S
+        ):
+            # the takeoff's and Hold's own setpoints, and PX4's in the first moment of OFFBOARD
+            # (seen: 9.39-10.08 m above home before the companion's 10.000 m): not the
+            # companion's targets
+            return
         super()._on_message(msg)
         if msg.get_srcSystem() != self.drone_id + 1 or msg.get_srcComponent() != 1:
             return
@@ -112,6 +121,7 @@ class Px4Vehicle(SitlVehicle):
                 self.home_down_m = float(msg.z)
                 self.home_amsl_m = msg.altitude / 1000.0
                 self.home_e7 = (int(msg.latitude), int(msg.longitude))
+                self.home_messages += 1
                 self._cond.notify_all()
         elif mid == MSG_GLOBAL_POSITION_INT:
             with self._cond:
@@ -184,10 +194,18 @@ class Px4Vehicle(SitlVehicle):
             self._settled_since = time.monotonic() if ok else None
 
     def _settled_on(self, target: tuple[float, float, float]) -> bool:
-        applied = self.applied_target_ned
-        if applied is None or max(abs(a - b) for a, b in zip(applied, target, strict=True)) > 1e-3:
+        def same(a: tuple[float, ...] | None) -> bool:
+            return a is not None and max(abs(x - y) for x, y in zip(a, target, strict=True)) < 1e-3
+
+        # the settled state must be of *this* target: a new target is applied (and reported)
+        # before the next position message updates it, and the old target's rest counted for
+        # the new one (rounds ended at once, vehicles still flying: 12.8 m final error, measured)
+        if not same(self.applied_target_ned) or not same(self._settled_target):
             return False
-        if self._settled_since is None or self._settled_target is None:
+        pos = self._ekf_ned
+        if self._settled_since is None or pos is None:
+            return False
+        if math.hypot(pos[0] - target[0], pos[1] - target[1]) >= PX4_SETTLE_POS_M:
             return False
         return (time.monotonic() - self._settled_since) * self.speedup >= PX4_SETTLE_DWELL_S
 
