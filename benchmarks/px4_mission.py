@@ -108,6 +108,10 @@ def _report(out: Path) -> None:
         if final is not None and wander
         else f"final max error {final}, hover wander {wander}"
     )
+    print(
+        "final max error of each vehicle's mean truth over the hold:",
+        px.get("final_mean_max_error_m"),
+    )
     recs = rep.get("sitl", {})
     live, desired = rep.get("live_final_xy") or [], rep.get("desired_xy") or []
     errs = [

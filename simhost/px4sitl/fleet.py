@@ -482,6 +482,7 @@ class Px4Fleet:
             s = s[np.all(np.isfinite(s), axis=1)]
             w = float(np.max(np.hypot(*(s - s.mean(axis=0)).T))) if len(s) else math.nan
             self.vehicles[k].hover_wander_m = w
+            self.vehicles[k].hover_mean_xy = s.mean(axis=0) if len(s) else None
             worst = max(worst, w) if math.isfinite(w) else worst
         self.hover_wander_m = worst
         return worst
@@ -503,12 +504,23 @@ class Px4Fleet:
             "hover_wander_m": wander,
             "final_max_error_m": final,
             "final_error_over_wander": (final / wander) if final and wander else None,
+            # each vehicle's mean truth over the hold against its desired place: the formation's
+            # error without the wander of one instant
+            "final_mean_max_error_m": self._mean_error(rep),
             "setpoint_altitudes_m": alts,
             "setpoints_at_mission_altitude": bool(alts)
             and all(abs(a - float(self.altitude_m or 0)) < 1e-3 for a in alts),
             "true_altitudes_m": [r.get("true_altitude_m") for r in recs],
             "home_down_m": [r.get("home_down_m") for r in recs],
         }
+
+    def _mean_error(self, rep: dict[str, Any]) -> float | None:
+        desired = rep.get("desired_xy")
+        means = [getattr(v, "hover_mean_xy", None) for v in self.vehicles]
+        if desired is None or any(m is None for m in means):
+            return None
+        d = np.asarray(desired, dtype=float)
+        return float(max(np.hypot(*(np.asarray(m) - d[i])) for i, m in enumerate(means)))
 
     def truth_xy(self) -> np.ndarray:
         return np.stack([v.position_xy for v in self.vehicles])
