@@ -125,7 +125,8 @@ class KillCompanion(Fault):
         vehicles = (rep.get("config") or {}).get("vehicles")
         if vehicles == "px4-sitl":
             # real PX4: the dead companion's setpoints stop, so PX4's own offboard-loss failsafe
-            # (COM_OF_LOSS_T, then Hold) takes the vehicle, which holds where it was
+            # (COM_OF_LOSS_T, then COM_OBL_RC_ACT 0 "Position mode": POSCTL, measured; Hold
+            # AUTO.LOITER without it) takes the vehicle, which holds where it was
             modes = {e["uav"]: (rep.get("sitl") or {}).get(str(e["uav"]), {}).get("modes", [])
                      for e in kills}  # fmt: skip
             checks[

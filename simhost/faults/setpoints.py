@@ -2,10 +2,11 @@
 SET_POSITION_TARGET_LOCAL_NED for SECONDS (1.5 s by default): the companion's stream is cut on
 the way (a radio drop-out of one direction), the companion does not know.
 
-PX4 leaves OFFBOARD after the last setpoint for its offboard-loss failsafe (AUTO.LOITER, Hold:
-0.5 s on the built-in personality, COM_OF_LOSS_T 1.0 s on real PX4 SITL, where the record also
-has ``failsafe_after_last_setpoint_s``: from the last setpoint the relay forwarded to the mode
-change on the ground station's 10 Hz HEARTBEAT) and the companion must report that its vehicle
+PX4 leaves OFFBOARD after the last setpoint for its offboard-loss failsafe: the built-in
+personality after 0.5 s for AUTO.LOITER (Hold); real PX4 SITL after COM_OF_LOSS_T 1.0 s for
+COM_OBL_RC_ACT 0, Position mode (POSCTL, measured), where the record also has
+``failsafe_after_last_setpoint_s`` (from the last setpoint the relay forwarded to the mode change
+on the ground station's 10 Hz HEARTBEAT). The companion must report that its vehicle
 left OFFBOARD; when the cut ends the ground
 station asks for OFFBOARD again (accepted once the companion's pre-offboard setpoints streamed
 1 s) and the companion resumes where the vehicle held. ArduCopter holds its last position target
