@@ -269,12 +269,13 @@ def px4_combined_case(px4_dir: str, seed: int = 3) -> Case:
     | FY02, FY03, FY05). Before round 1 FY03's setpoints are cut for 4 s (PX4's offboard-loss
     failsafe) and a ground station switches FY04 to HOLD for 1 s and back; before round 2
     MAVSDK takes FY04 and gives it back; before round 3 FY02's companion is killed for good
-    (PX4's failsafe holds it) and FY05's GPS is lost (SIM_GPS_USED 0); before round 4 a
-    ground station sends FY03 home (RTL)."""
+    (PX4's failsafe holds it); before round 4 a ground station sends FY03 home (RTL) and FY04's
+    GPS is lost (SIM_GPS_USED 0; FY04 only emits in round 4: a receiver whose PX4 failsafe is a
+    manual mode reports nothing, docs/sitl.md)."""
     args = (
         f"--vehicles px4-sitl --px4-dir {px4_dir} --seed {seed} --formation circle:6:60 "
         "--start random:0.1:3 --explore predict --rounds 5 --setpoint-loss 3@1:4 "
-        "--mode-change 4@1 --mavsdk-handover 4@2 --kill-companion 2@3 --gps-loss 5@3 --rtl 3@4"
+        "--mode-change 4@1 --mavsdk-handover 4@2 --kill-companion 2@3 --gps-loss 4@4 --rtl 3@4"
     )
     rows = ("setpoint_loss", "mode_change", "mavsdk_handover", "kill_never_back", "gps_loss", "rtl")
     return Case(f"px4-faults-s{seed}", tuple(args.split()), rows, 420.0)

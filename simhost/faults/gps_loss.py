@@ -133,7 +133,16 @@ class GpsLoss(Fault):
         checks["failsafe: the vehicle left its offboard mode by itself"] = all(
             e["mode"] not in (None, e.get("offboard_mode", "GUIDED")) for e in evs
         )
-        checks["companion reported failsafe"] = all(e["companion_saw"] for e in evs)
+        # ArduCopter's EKF failsafe is LAND (the companion's failsafe); PX4's commander chose
+        # ALTCTL (a manual mode: the companion reports it left OFFBOARD, naming the mode)
+        checks["companion reported it (failsafe, or left its offboard mode naming the mode)"] = all(
+            e["companion_saw"]
+            or (
+                e["companion_state"] == "waiting_guided"
+                and f"for {e['mode']}" in (e["companion_detail"] or "")
+            )
+            for e in evs
+        )
         happened = "; ".join(
             f"FY{e['uav']:02d} GPS off ({e.get('param', 'SIM_GPS1_ENABLE')} 0) before round "
             f"{e['round']}: position (EKF flags / GPS fix) lost after "

@@ -51,6 +51,9 @@ MAV_RESULT_ACCEPTED = 0
 #: the report's altitude check on PX4: its EKF altitude wanders at GPS grade (0.32 m measured
 #: after the rounds of a 5-drone mission; docs/sitl.md), not ArduCopter's centimetres
 PX4_ALTITUDE_TOLERANCE_M = 0.6
+#: what PX4 does when the companion's setpoints stop (COM_OF_LOSS_T): Hold (AUTO.LOITER), as the
+#: built-in personality; PX4's default 0 (Position mode) needs an RC this simulation has not
+OFFBOARD_LOSS_ACTION = ("COM_OBL_RC_ACT", 5)
 #: the hold after the last round over which the hover wander is measured (truth, 10 Hz)
 HOVER_MEASURE_S = 10.0
 
@@ -139,10 +142,14 @@ class Px4Fleet:
         return () if self.altitude_m is None else ("--altitude-m", repr(float(self.altitude_m)))
 
     def boot_params(self) -> tuple[tuple[str, float], ...]:
-        """Parameters set at boot (before the commander starts): the takeoff altitude."""
+        """Parameters set at boot (before the commander starts): the offboard-loss action Hold
+        (``COM_OBL_RC_ACT`` 5; PX4's default 0, Position mode, cannot run without an RC: "Matching
+        flight task was not able to run", the vehicle descended and landed, measured) and the
+        takeoff altitude."""
+        out: tuple[tuple[str, float], ...] = ((OFFBOARD_LOSS_ACTION[0], OFFBOARD_LOSS_ACTION[1]),)
         if self.altitude_m is None:
-            return ()
-        return (("MIS_TAKEOFF_ALT", float(self.altitude_m)),)
+            return out
+        return (*out, ("MIS_TAKEOFF_ALT", float(self.altitude_m)))
 
     def gcs_links(self) -> dict[int, Any]:
         return dict(self.links)

@@ -4,8 +4,8 @@
 One mission for the suite's budget: six PX4 on ``circle:6:60`` from a random start, predict, five
 rounds; FY03's setpoints cut (PX4's own offboard-loss failsafe, reported by the companion), a
 ground station's HOLD and back on FY04, MAVSDK taking FY04 and giving it back, FY02's companion
-killed for good, FY05's GPS lost through SIH's SIM_GPS_USED, FY03 sent home (RTL). Every row's
-checks must pass; every OFFBOARD setpoint PX4 applied is at the mission altitude above the
+killed for good, FY03 sent home (RTL), FY04's GPS lost through SIH's SIM_GPS_USED. Every
+row's checks must pass; every setpoint of the companions is at the mission altitude above the
 ground; no PX4 process and no ``/tmp/px4-*`` file of the mission is left.
 
 The real build only (``$EMCON_PX4_DIR`` or ``../shared/px4/``; skipped, saying why, when
@@ -23,7 +23,8 @@ from pathlib import Path
 
 import pytest
 
-from simhost.evidence import Case
+from protocol.ids import sysid_of
+from simhost.evidence import Case, tlog_companion_setpoints
 from simhost.px4sitl.netns import unavailable as netns_unavailable
 from simhost.reliability import px4_combined_case, run_case
 from tests.support.px4 import assert_none_left, px4_dir
@@ -69,8 +70,11 @@ def test_px4_faults_the_px4_way_are_passing_rows(tmp_path: Path) -> None:
 
     assert rep["config"]["vehicles"] == "px4-sitl"
     assert rep["summary"]["rounds_completed"] == 5, run.stderr[-2000:]
-    px = rep["px4_summary"]
-    assert px["setpoints_at_mission_altitude"], px["setpoint_altitudes_m"]
+    # every setpoint the companions sent (tlog, through the relays) at the mission altitude above
+    # their vehicle's home (HOME_POSITION.z - 10 m)
+    home = {sysid_of(int(k)): r["home_down_m"] for k, r in rep["sitl"].items()}
+    alts = {round(home[s] - xyz[2], 3) for _, s, xyz in tlog_companion_setpoints(run.out)}
+    assert alts == {10.0}, alts
     for r in rep["sitl"].values():
         assert r["modes"][:4] == ["AUTO.LOITER", "AUTO.TAKEOFF", "AUTO.LOITER", "OFFBOARD"]
 
