@@ -142,9 +142,20 @@ class KillCompanion(Fault):
                 for r in rep["rounds"]
                 if r["round"] >= e["round"]
             ]  # fmt: skip
-            checks["it holds where it was (truth within 1.0 m: GPS-grade hover)"] = (
-                max(drift, default=0.0) <= 1.0
+            # two instants of a +-0.5-0.9 m GPS-grade wander (measured) may be 1.5 m apart; the
+            # altitude tells a hold from PX4's default action (descend and land)
+            checks["it holds where it was (truth within 1.5 m of the round before the kill)"] = (
+                max(drift, default=0.0) <= 1.5
             )
+            alt, tol = rep.get("config", {}).get("altitude_m"), rep.get("altitude_tolerance_m", 0.6)
+            low = [
+                r["live_alt_m"][e["uav"]]
+                for e in kills
+                for r in rep["rounds"]
+                if r["round"] >= e["round"] and r.get("live_alt_m") and alt is not None
+                and abs(r["live_alt_m"][e["uav"]] - alt) > tol
+            ]  # fmt: skip
+            checks[f"and at the mission altitude (EKF within {tol:g} m: not landing)"] = not low
         elif vehicles == "sitl":
             # real ArduCopter never matches the plan to float32; what matters there is what
             # GUID_TIMEOUT does: it concerns velocity/attitude targets, a position target is held
