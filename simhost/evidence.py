@@ -21,8 +21,9 @@ from protocol.geometry import PAPER_FORMATION, Formation
 
 FLOAT32_M = 1e-5  # float32 resolution of positions near 100 m is about 7.6e-6 m
 #: how far a real PX4 SITL (SIH) vehicle's EKF position may move across a fault and still be
-#: "no jump": its hover wanders about +-0.5 m at GPS grade (docs/sitl.md, measured)
-PX4_NO_JUMP_M = 1.0
+#: "no jump": its hover wanders up to 0.86 m from its mean (docs/sitl.md, measured), so two
+#: instants of the same hold may be 1.5 m apart (a 4 s cut in Hold moved 0.60 and 1.008 m)
+PX4_NO_JUMP_M = 1.5
 
 
 def real_autopilot(rep: dict[str, Any]) -> str | None:
