@@ -122,7 +122,41 @@ class KillCompanion(Fault):
         absent = set(rep["summary"].get("companions_absent", []))
         checks["killed"] = bool(kills)
         checks["the report names the absent companion"] = absent == gone and bool(gone)
-        if (rep.get("config") or {}).get("vehicles") == "sitl":
+        vehicles = (rep.get("config") or {}).get("vehicles")
+        if vehicles == "px4-sitl":
+            # real PX4: the dead companion's setpoints stop, so PX4's own offboard-loss failsafe
+            # (COM_OF_LOSS_T, then COM_OBL_RC_ACT, which the fleet sets to 5, Hold) takes the
+            # vehicle, which holds where it was (with PX4's default 0, Position mode without RC,
+            # it descended and landed: docs/sitl.md)
+            modes = {e["uav"]: (rep.get("sitl") or {}).get(str(e["uav"]), {}).get("modes", [])
+                     for e in kills}  # fmt: skip
+            checks[
+                "PX4's offboard-loss failsafe took the orphaned vehicle (OFFBOARD, then Hold)"
+            ] = all("AUTO.LOITER" in m[4:] or "POSCTL" in m[4:] for m in modes.values())
+            import numpy as np
+
+            drift = [
+                float(np.hypot(*(np.asarray(r["live_xy"][e["uav"]]) - np.asarray(
+                    rep["rounds"][max(e["round"] - 1, 0)]["live_xy"][e["uav"]]))))
+                for e in kills
+                for r in rep["rounds"]
+                if r["round"] >= e["round"]
+            ]  # fmt: skip
+            # two instants of a +-0.5-0.9 m GPS-grade wander (measured) may be 1.5 m apart; the
+            # altitude tells a hold from PX4's default action (descend and land)
+            checks["it holds where it was (truth within 1.5 m of the round before the kill)"] = (
+                max(drift, default=0.0) <= 1.5
+            )
+            alt, tol = rep.get("config", {}).get("altitude_m"), rep.get("altitude_tolerance_m", 0.6)
+            low = [
+                r["live_alt_m"][e["uav"]]
+                for e in kills
+                for r in rep["rounds"]
+                if r["round"] >= e["round"] and r.get("live_alt_m") and alt is not None
+                and abs(r["live_alt_m"][e["uav"]] - alt) > tol
+            ]  # fmt: skip
+            checks[f"and at the mission altitude (EKF within {tol:g} m: not landing)"] = not low
+        elif vehicles == "sitl":
             # real ArduCopter never matches the plan to float32; what matters there is what
             # GUID_TIMEOUT does: it concerns velocity/attitude targets, a position target is held
             import numpy as np

@@ -51,6 +51,9 @@ MAV_RESULT_ACCEPTED = 0
 #: the report's altitude check on PX4: its EKF altitude wanders at GPS grade (0.32 m measured
 #: after the rounds of a 5-drone mission; docs/sitl.md), not ArduCopter's centimetres
 PX4_ALTITUDE_TOLERANCE_M = 0.6
+#: what PX4 does when the companion's setpoints stop (COM_OF_LOSS_T): Hold (AUTO.LOITER), as the
+#: built-in personality; PX4's default 0 (Position mode) needs an RC this simulation has not
+OFFBOARD_LOSS_ACTION = ("COM_OBL_RC_ACT", 5)
 #: the hold after the last round over which the hover wander is measured (truth, 10 Hz)
 HOVER_MEASURE_S = 10.0
 
@@ -126,19 +129,27 @@ class Px4Fleet:
     def url(self, k: int) -> str:
         return self.gcs_url(k)
 
+    def spare_url(self, k: int) -> str:
+        """The instance's spare link (a user's ground station): PX4 sends to ``18370 + N``."""
+        return f"udpin:{self.host}:{self.ports(k).spare_remote}"
+
     def mavsdk_url(self, k: int) -> str:
-        """For a user's MAVSDK / QGroundControl: PX4's own GCS port of the instance (send to it)."""
-        return f"udpout://{self.host}:{self.ports(k).gcs_local}"
+        """The spare link in MAVSDK's spelling (it listens where PX4 sends, ``18370 + N``)."""
+        return f"udpin://{self.host}:{self.ports(k).spare_remote}"
 
     def companion_args(self, k: int) -> tuple[str, ...]:
         """The companion's hold altitude: the mission's, above the ground (home)."""
         return () if self.altitude_m is None else ("--altitude-m", repr(float(self.altitude_m)))
 
     def boot_params(self) -> tuple[tuple[str, float], ...]:
-        """Parameters set at boot (before the commander starts): the takeoff altitude."""
+        """Parameters set at boot (before the commander starts): the offboard-loss action Hold
+        (``COM_OBL_RC_ACT`` 5; PX4's default 0, Position mode, cannot run without an RC: "Matching
+        flight task was not able to run", the vehicle descended and landed, measured) and the
+        takeoff altitude."""
+        out: tuple[tuple[str, float], ...] = ((OFFBOARD_LOSS_ACTION[0], OFFBOARD_LOSS_ACTION[1]),)
         if self.altitude_m is None:
-            return ()
-        return (("MIS_TAKEOFF_ALT", float(self.altitude_m)),)
+            return out
+        return (*out, ("MIS_TAKEOFF_ALT", float(self.altitude_m)))
 
     def gcs_links(self) -> dict[int, Any]:
         return dict(self.links)
@@ -280,17 +291,27 @@ class Px4Fleet:
             attempts += 1
             self._command(k, "arm", lambda: link.arm(timeout_s=2.0), deadline)
             t["armed_s"] = time.monotonic() - self._t_start
-            self._command(k, "takeoff", lambda: self._takeoff(k, home_amsl + altitude_m), deadline)
 
-            def climbing() -> bool:
+            def armed() -> bool:
                 st = link.state
-                return st is not None and (
-                    not st.armed or v.landed_state in (2, 3) or v.altitude_m > 1.0
-                )
+                return st is not None and st.armed
+
+            # the COMMAND_ACK comes before the HEARTBEAT that says armed: without this wait the
+            # climb check below saw "not armed" at once and burnt the attempts (measured)
+            v.wait(armed, 5.0)
+            # PX4 sets home again at arming (its altitude moved by up to 1.9 m, measured: the
+            # takeoff to the old home + 10 m hovered at 11.87 m): the next HOME_POSITION (1 Hz)
+            n_home = v.home_messages
+            if v.wait(lambda n=n_home: v.home_messages > n, 1.5):
+                home_amsl = self._home_amsl_m(k)
+            amsl = home_amsl + altitude_m
+            self._command(k, "takeoff", lambda a=amsl: self._takeoff(k, a), deadline)
+
+            def climbing() -> bool:  # above 0.5 m, or disarmed by itself
+                return not armed() or v.altitude_m > 0.5
 
             v.wait(climbing, max(1.0, min(20.0, deadline - time.monotonic())))
-            st = link.state
-            if st is not None and st.armed and v.altitude_m > 0.5:
+            if armed() and v.altitude_m > 0.5:
                 break
             # no attempt limit: under load PX4's health checks refuse arming for longer
             # ("Arming denied: Resolve system health failures first", measured at load 6-13:
@@ -305,7 +326,8 @@ class Px4Fleet:
             return (
                 st is not None
                 and st.mode == "AUTO.LOITER"
-                and abs(v.altitude_m - altitude_m) < 0.5
+                # near the altitude: DO_REPOSITION below sets it exactly above the current home
+                and abs(v.altitude_m - altitude_m) < 2.5
                 and v.landed_state == 2  # IN_AIR
             )
 
@@ -470,6 +492,7 @@ class Px4Fleet:
             s = s[np.all(np.isfinite(s), axis=1)]
             w = float(np.max(np.hypot(*(s - s.mean(axis=0)).T))) if len(s) else math.nan
             self.vehicles[k].hover_wander_m = w
+            self.vehicles[k].hover_mean_xy = s.mean(axis=0) if len(s) else None
             worst = max(worst, w) if math.isfinite(w) else worst
         self.hover_wander_m = worst
         return worst
@@ -491,12 +514,23 @@ class Px4Fleet:
             "hover_wander_m": wander,
             "final_max_error_m": final,
             "final_error_over_wander": (final / wander) if final and wander else None,
+            # each vehicle's mean truth over the hold against its desired place: the formation's
+            # error without the wander of one instant
+            "final_mean_max_error_m": self._mean_error(rep),
             "setpoint_altitudes_m": alts,
             "setpoints_at_mission_altitude": bool(alts)
             and all(abs(a - float(self.altitude_m or 0)) < 1e-3 for a in alts),
             "true_altitudes_m": [r.get("true_altitude_m") for r in recs],
             "home_down_m": [r.get("home_down_m") for r in recs],
         }
+
+    def _mean_error(self, rep: dict[str, Any]) -> float | None:
+        desired = rep.get("desired_xy")
+        means = [getattr(v, "hover_mean_xy", None) for v in self.vehicles]
+        if desired is None or any(m is None for m in means):
+            return None
+        d = np.asarray(desired, dtype=float)
+        return float(max(np.hypot(*(np.asarray(m) - d[i])) for i, m in enumerate(means)))
 
     def truth_xy(self) -> np.ndarray:
         return np.stack([v.position_xy for v in self.vehicles])

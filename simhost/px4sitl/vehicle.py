@@ -40,6 +40,7 @@ MSG_HOME_POSITION = 242
 MSG_GLOBAL_POSITION_INT = 33
 MSG_HEARTBEAT = 0
 MSG_POSITION_TARGET_LOCAL_NED = 85
+MSG_GPS_RAW_INT = 24
 
 #: measured (6 vehicles, load 45 on 2 cores): after a 4.4 m move the EKF position is within
 #: 0.28 m of the target after 4.7 s and then wanders 0.02-0.45 m about it at 0.1-0.33 m/s (EKF
@@ -49,6 +50,8 @@ PX4_SETTLE_ALT_M = 0.5
 PX4_SETTLE_EKF_SPEED_M_S = 0.5
 PX4_SETTLE_TRUE_SPEED_M_S = 0.6
 PX4_SETTLE_DWELL_S = 1.0
+#: POSITION_TARGET_LOCAL_NED ignored this long after the switch to OFFBOARD (PX4's own setpoint)
+OFFBOARD_SETTLING_IN_S = 0.5
 
 
 class Px4Vehicle(SitlVehicle):
@@ -71,12 +74,14 @@ class Px4Vehicle(SitlVehicle):
         self.home_down_m: float | None = None
         self.home_e7: tuple[int, int] | None = None
         self.home_amsl_m: float | None = None
+        self.home_messages = 0  # HOME_POSITION received (PX4 sets home again at arming)
         self.global_position_seen = False
         self.global_xy = np.full(2, np.nan)  # the EKF's global position, formation frame
         self.boot_truth_xy: np.ndarray | None = None  # the first truth (SIH's home)
         self.truth_messages = 0
         self.mode: str | None = None
         self.mode_changes: list[tuple[float, str]] = []  # (monotonic, mode): for faults
+        self.gps_fix_type: int | None = None  # GPS_RAW_INT (the simulated receiver's fix)
         truth.add_listener(self._on_truth)
 
     # ---- readers ---------------------------------------------------------------------------
@@ -100,8 +105,14 @@ class Px4Vehicle(SitlVehicle):
 
     def _on_message(self, msg: Any) -> None:
         mid = msg.get_msgId()
-        if mid == MSG_POSITION_TARGET_LOCAL_NED and self.mode != "OFFBOARD":
-            return  # the takeoff's own setpoints: not the companion's targets
+        if mid == MSG_POSITION_TARGET_LOCAL_NED and (
+            self.mode != "OFFBOARD"
+            or time.monotonic() - self.mode_changes[-1][0] < OFFBOARD_SETTLING_IN_S
+        ):
+            # the takeoff's and Hold's own setpoints, and PX4's in the first moment of OFFBOARD
+            # (seen: 9.39-10.08 m above home before the companion's 10.000 m): not the
+            # companion's targets
+            return
         super()._on_message(msg)
         if msg.get_srcSystem() != self.drone_id + 1 or msg.get_srcComponent() != 1:
             return
@@ -110,12 +121,15 @@ class Px4Vehicle(SitlVehicle):
                 self.home_down_m = float(msg.z)
                 self.home_amsl_m = msg.altitude / 1000.0
                 self.home_e7 = (int(msg.latitude), int(msg.longitude))
+                self.home_messages += 1
                 self._cond.notify_all()
         elif mid == MSG_GLOBAL_POSITION_INT:
             with self._cond:
                 self.global_position_seen = True
                 self.global_xy = np.array(self.geo.xy_of_latlon_e7(float(msg.lat), float(msg.lon)))
                 self._cond.notify_all()
+        elif mid == MSG_GPS_RAW_INT:
+            self.gps_fix_type = int(msg.fix_type)
         elif mid == MSG_HEARTBEAT:
             st = self.link.state
             mode = None if st is None else st.mode
@@ -144,6 +158,10 @@ class Px4Vehicle(SitlVehicle):
 
     def ekf_ready(self) -> bool:  # the ArduCopter fleet's name for it
         return self.ready()
+
+    def gps_lost(self) -> bool:
+        """The simulated GPS reports no 3D fix (GPS_RAW_INT fix_type < 3; ``--gps-loss``)."""
+        return self.gps_fix_type is not None and self.gps_fix_type < 3
 
     @property
     def ground_down_m(self) -> float:
@@ -176,10 +194,18 @@ class Px4Vehicle(SitlVehicle):
             self._settled_since = time.monotonic() if ok else None
 
     def _settled_on(self, target: tuple[float, float, float]) -> bool:
-        applied = self.applied_target_ned
-        if applied is None or max(abs(a - b) for a, b in zip(applied, target, strict=True)) > 1e-3:
+        def same(a: tuple[float, ...] | None) -> bool:
+            return a is not None and max(abs(x - y) for x, y in zip(a, target, strict=True)) < 1e-3
+
+        # the settled state must be of *this* target: a new target is applied (and reported)
+        # before the next position message updates it, and the old target's rest counted for
+        # the new one (rounds ended at once, vehicles still flying: 12.8 m final error, measured)
+        if not same(self.applied_target_ned) or not same(self._settled_target):
             return False
-        if self._settled_since is None or self._settled_target is None:
+        pos = self._ekf_ned
+        if self._settled_since is None or pos is None:
+            return False
+        if math.hypot(pos[0] - target[0], pos[1] - target[1]) >= PX4_SETTLE_POS_M:
             return False
         return (time.monotonic() - self._settled_since) * self.speedup >= PX4_SETTLE_DWELL_S
 
