@@ -24,10 +24,28 @@ from simhost.mission.config import MissionConfig
 
 
 def companion_noise_args(cfg: MissionConfig) -> tuple[str, ...]:
-    """What a noisy mission's companions assume (the fused estimator; none noise-free)."""
+    """What a noisy mission's companions assume (the fused estimator; none noise-free).
+
+    On real ArduCopter SITL (``cfg.fleet.sitl.frame_model()``, docs/sitl.md) the predict
+    companions fuse even noise-free: the vehicles' own frame noise (EKF against truth, rest
+    offsets, the truth's grid) is what a single fix cannot tell from a real offset."""
+    s, f = cfg.sensor, cfg.fleet
+    frame = getattr(f.sitl, "frame_model", lambda: None)() if f.sitl is not None else None
+    if frame is not None and cfg.plan.explore == "predict":
+        return (
+            "--noise-deg",
+            repr(float(s.noise_deg if cfg.noisy else frame.noise_deg)),
+            "--snapshots",
+            str(s.snapshots),
+            "--hover-error-m",
+            repr(float(frame.hover_m)),
+            "--odometry-drift-m-per-round",
+            repr(float(frame.drift_m_per_round)),
+            "--noise-miss-probability",
+            repr(float(s.miss_probability)),
+        )
     if not cfg.noisy:
         return ()
-    s, f = cfg.sensor, cfg.fleet
     if cfg.plan.explore != "predict":  # probe keeps its round; the identifiers still take sigma
         import math
 

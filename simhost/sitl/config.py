@@ -20,6 +20,24 @@ SITL_ROUND_TIMEOUT_S = 60.0
 
 
 @dataclass(frozen=True)
+class FrameNoise:
+    """What a real ArduCopter's position does that the noise-free predict step does not model,
+    as the companions' fused estimator is told it (``--noise-deg``, ``--hover-error-m``,
+    ``--odometry-drift-m-per-round``; docs/sitl.md, "What limits the accuracy"): the EKF's
+    position differs from the truth by 1.3-3.6 cm and that difference moves by about 1 cm
+    within seconds (a drift of the vehicle-local frame, per round); each emitter rests 1-2 cm
+    off where it was sent (a hover, per round); the truth the sensor measures is on the 1e-7
+    degree grid (about 1 cm, 1e-4 rad at 100 m: the bearing noise)."""
+
+    noise_deg: float = 0.01
+    hover_m: float = 0.01
+    drift_m_per_round: float = 0.01
+
+
+FRAME_NOISE = FrameNoise()
+
+
+@dataclass(frozen=True)
 class SitlConfig:
     binary: Path
     speedup: float = 1.0
@@ -27,9 +45,19 @@ class SitlConfig:
     boot_timeout_s: float = DEFAULT_BOOT_TIMEOUT_S
     origin: GeoOrigin = DEFAULT_GEO
     hold_trim: bool = True  # companions trim their targets onto the EKF (companion/hold_trim.py)
+    #: predict companions fuse their fixes over rounds with this frame noise (None: the plain
+    #: predict step of the built-in vehicles; ``--sitl-predict-step``)
+    frame_noise: FrameNoise | None = FRAME_NOISE
+    #: simulated seconds every vehicle holds after the last round, sampled, before the final
+    #: positions are read (``--sitl-final-hold-s``; 0: read at once)
+    final_hold_s: float = 0.0
 
     def companion_args(self) -> tuple[str, ...]:
         return ("--hold-trim",) if self.hold_trim else ()
+
+    def frame_model(self) -> FrameNoise | None:
+        """The frame noise the companions of a predict mission assume (simhost.mission.noise)."""
+        return self.frame_noise
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -39,6 +67,14 @@ class SitlConfig:
             "sitl_boot_timeout_s": self.boot_timeout_s,
             "sitl_origin": [self.origin.lat_deg, self.origin.lon_deg, self.origin.alt_m],
             "sitl_hold_trim": self.hold_trim,
+            "sitl_final_hold_s": self.final_hold_s,
+            "sitl_frame_noise": None
+            if self.frame_noise is None
+            else {
+                "noise_deg": self.frame_noise.noise_deg,
+                "hover_m": self.frame_noise.hover_m,
+                "drift_m_per_round": self.frame_noise.drift_m_per_round,
+            },
         }
 
 
@@ -66,6 +102,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--sitl-no-hold-trim",
         action="store_true",
         help="companions send their targets untrimmed (ArduCopter then rests ~2 cm off them)",
+    )
+    g.add_argument(
+        "--sitl-predict-step",
+        action="store_true",
+        help="predict companions move on each round's fix alone (the built-in vehicles' step) "
+        "instead of fusing their fixes over rounds with the SITL frame noise (docs/sitl.md)",
+    )
+    g.add_argument(
+        "--sitl-final-hold-s",
+        type=float,
+        default=0.0,
+        help="after the last round every vehicle holds S simulated seconds, its truth and EKF "
+        "sampled, before the final positions are read [0: at once]",
     )
     g.add_argument(
         "--sitl-boot-timeout-s",
@@ -107,10 +156,15 @@ def from_args(args: argparse.Namespace) -> SitlConfig | None:
         boot = max(60.0, DEFAULT_BOOT_TIMEOUT_S / speedup)
     if not (math.isfinite(boot) and boot > 0):
         raise ValueError(f"--sitl-boot-timeout-s must be > 0, got {boot!r}")
+    hold = float(getattr(args, "sitl_final_hold_s", 0.0))
+    if not (math.isfinite(hold) and 0 <= hold <= 600):
+        raise ValueError(f"--sitl-final-hold-s must be in [0, 600], got {hold!r}")
     return SitlConfig(
         binary=binary,
+        final_hold_s=hold,
         speedup=speedup,
         defaults=defaults,
         boot_timeout_s=boot,
         hold_trim=not args.sitl_no_hold_trim,
+        frame_noise=None if getattr(args, "sitl_predict_step", False) else FRAME_NOISE,
     )

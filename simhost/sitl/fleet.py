@@ -22,6 +22,7 @@
 from __future__ import annotations
 
 import contextlib
+import math
 import time
 from collections.abc import Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -311,6 +312,45 @@ class SitlFleet:
 
     def truth_xy(self) -> np.ndarray:
         return np.stack([v.position_xy for v in self.vehicles])
+
+    def measure_hold(self, hold_s: float, rate_hz: float = 10.0) -> dict[str, float]:
+        """Sample every vehicle's truth and EKF (formation frame) at ``rate_hz`` for ``hold_s``
+        simulated seconds while it holds: per vehicle the truth's wander (largest distance from
+        its mean) and the EKF-vs-truth offset (mean, least, largest) go in its record
+        (``final_hold``); returns the fleet's worst."""
+        n = len(self.vehicles)
+        truth: list[list[np.ndarray]] = [[] for _ in range(n)]
+        ekf: list[list[np.ndarray]] = [[] for _ in range(n)]
+        end = time.monotonic() + hold_s / self.speedup
+        while time.monotonic() < end:
+            for k, v in enumerate(self.vehicles):
+                truth[k].append(v.position_xy)
+                ekf[k].append(v.ekf_xy)
+            time.sleep(1.0 / rate_hz)
+        out = {"max_truth_wander_m": 0.0, "min_ekf_vs_truth_m": math.inf}
+        out["max_ekf_vs_truth_m"] = 0.0
+        for k, v in enumerate(self.vehicles):
+            t, e = np.asarray(truth[k]), np.asarray(ekf[k])
+            ok = np.all(np.isfinite(t), axis=1) & np.all(np.isfinite(e), axis=1)
+            t, e = t[ok], e[ok]
+            if not len(t):
+                continue
+            wander = float(np.max(np.hypot(*(t - t.mean(axis=0)).T)))
+            off = np.hypot(*(e - t).T)
+            v.final_hold = {
+                "hold_s": hold_s,
+                "samples": len(t),
+                "truth_mean_xy": [float(x) for x in t.mean(axis=0)],
+                "truth_wander_m": wander,
+                "ekf_vs_truth_mean_m": float(off.mean()),
+                "ekf_vs_truth_min_m": float(off.min()),
+                "ekf_vs_truth_max_m": float(off.max()),
+            }
+            out["max_truth_wander_m"] = max(out["max_truth_wander_m"], wander)
+            out["min_ekf_vs_truth_m"] = min(out["min_ekf_vs_truth_m"], float(off.min()))
+            out["max_ekf_vs_truth_m"] = max(out["max_ekf_vs_truth_m"], float(off.max()))
+        self.final_hold = out
+        return out
 
     # ---- close -----------------------------------------------------------------------------
     def close(self) -> None:

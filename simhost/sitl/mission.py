@@ -78,6 +78,21 @@ def companion_move_args(model: MoveModel) -> tuple[str, ...]:
     )
 
 
+def _hold_after_rounds(m: FleetHost) -> None:
+    """After every round ran, with ``--sitl-final-hold-s S``: every vehicle holds its last
+    target for S simulated seconds while its truth and EKF are sampled (the fleet's
+    :meth:`~simhost.sitl.fleet.SitlFleet.measure_hold`); the report's final positions are read
+    after it (the formation at rest, not the last round's settling)."""
+    hold_s = m.cfg.fleet.sitl.final_hold_s
+    if hold_s <= 0 or m.plan is None or len(m.results) < len(m.plan.schedule):
+        return
+    w = m.fleet.measure_hold(hold_s)
+    m.say(
+        f"final hold of {hold_s:g} s (simulated): truth wander up to {w['max_truth_wander_m']:.4f}"
+        f" m, EKF vs truth {w['min_ekf_vs_truth_m']:.4f}-{w['max_ekf_vs_truth_m']:.4f} m"
+    )
+
+
 def prepare_fleet(m: FleetHost) -> None:
     fleet, conductor, cfg = m.fleet, m.conductor, m.cfg
     assert conductor is not None
@@ -85,6 +100,7 @@ def prepare_fleet(m: FleetHost) -> None:
     fleet.prepare(cfg.fleet.altitude_m, events=m.events)
     conductor.adopt_links(fleet.gcs_links(), altitude_m=cfg.fleet.altitude_m)
     m.timings["prepare_vehicles_s"] = time.monotonic() - t
+    m._stack.callback(lambda: _hold_after_rounds(m))  # first of the teardown
     m.timings["sitl_start_to_ready_s"] = max(
         r.get("at_altitude_s", 0.0) for r in fleet.timings.values()
     )

@@ -63,7 +63,15 @@ def add_sitl_report(rep: dict[str, Any], records: dict[str, dict[str, Any]], cfg
             else None
         ),
         "live_vs_planned_why": LIVE_VS_PLAN_WHY,
+        "final_hold_s": cfg.fleet.sitl.final_hold_s,
+        "max_final_hold_truth_wander_m": _worst_hold(recs, "truth_wander_m"),
+        "max_final_hold_ekf_vs_truth_m": _worst_hold(recs, "ekf_vs_truth_max_m"),
     }
+
+
+def _worst_hold(recs: list[dict[str, Any]], key: str) -> float | None:
+    vals = [float(r["final_hold"][key]) for r in recs if r.get("final_hold")]
+    return max(vals) if vals else None
 
 
 def _reference_offsets(rep: dict[str, Any]) -> list[float] | None:

@@ -312,6 +312,7 @@ class SitlVehicle:
             "ekf_flags": self.ekf_flags,
             "targets_applied": self.targets_applied,
             "target_altitudes_m": sorted({-d for d in self.target_downs}),
+            "final_hold": getattr(self, "final_hold", None),  # --sitl-final-hold-s
         }
 
 
