@@ -25,13 +25,17 @@ class FrameNoise:
     as the companions' fused estimator is told it (``--noise-deg``, ``--hover-error-m``,
     ``--odometry-drift-m-per-round``; docs/sitl.md, "What limits the accuracy"): the EKF's
     position differs from the truth by 1.3-3.6 cm and that difference moves by about 1 cm
-    within seconds (a drift of the vehicle-local frame, per round); each emitter rests 1-2 cm
-    off where it was sent (a hover, per round); the truth the sensor measures is on the 1e-7
-    degree grid (about 1 cm, 1e-4 rad at 100 m: the bearing noise)."""
+    within seconds; each emitter rests 1-2 cm off where it was sent; the truth the sensor
+    measures is on the 1e-7 degree grid (about 1 cm: 1e-4 rad at 100 m). The estimator takes
+    the emitters' offsets as a per-round hover of 2 cm, the receiver's own frame error as a slow
+    drift of 5 mm per round (so its fixes are averaged over several rounds) and the bearings
+    at 0.005 degrees: chosen with ``benchmarks/sitl_frame_model.py`` (the Table 9 mission in a
+    world whose frame errors are 1-1.5 cm, fresh or slowly varying), where this setting gave
+    the smallest worst case and beat the plain predict step when the frame error is fresh."""
 
-    noise_deg: float = 0.01
-    hover_m: float = 0.01
-    drift_m_per_round: float = 0.01
+    noise_deg: float = 0.005
+    hover_m: float = 0.02
+    drift_m_per_round: float = 0.005
 
 
 FRAME_NOISE = FrameNoise()
