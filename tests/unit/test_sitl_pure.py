@@ -4,6 +4,7 @@ hold trim, the backend interface, the SITL command line (no process is started h
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -75,3 +76,50 @@ def test_sitl_fleet_implements_the_backend_interface() -> None:
     ):
         instance_attrs = {"personality", "speedup", "timings", "vehicles", "name"}
         assert hasattr(SitlFleet, name) or name in instance_attrs, name
+
+
+def _sitl_mission_cfg(tmp_path: Path, *argv: str) -> Any:
+    import argparse
+
+    from simhost import mission_cli
+
+    binary = tmp_path / "arducopter"
+    binary.write_text("#!/bin/sh\n")
+    binary.chmod(0o755)
+    p = argparse.ArgumentParser()
+    mission_cli.add_arguments(p)
+    args = p.parse_args(["--vehicles", "sitl", "--sitl-binary", str(binary), *argv])
+    return mission_cli.config_from_args(args)
+
+
+def test_sitl_predict_companions_fuse_with_the_frame_noise(tmp_path: Path) -> None:
+    """On SITL a noise-free predict mission's companions run the fused estimator with the
+    frame noise of simhost.sitl.config.FRAME_NOISE; a noisy one keeps its own bearing noise;
+    --sitl-predict-step and probe missions keep the plain step (no noise args)."""
+    from simhost.mission.noise import companion_noise_args
+    from simhost.sitl.config import FRAME_NOISE
+
+    def arg(args: tuple[str, ...], name: str) -> str:
+        return args[args.index(name) + 1]
+
+    cfg = _sitl_mission_cfg(tmp_path)
+    assert not cfg.noisy
+    args = companion_noise_args(cfg)
+    assert float(arg(args, "--noise-deg")) == FRAME_NOISE.noise_deg
+    assert float(arg(args, "--hover-error-m")) == FRAME_NOISE.hover_m
+    assert float(arg(args, "--odometry-drift-m-per-round")) == FRAME_NOISE.drift_m_per_round
+    assert cfg.to_dict()["sitl_frame_noise"]["hover_m"] == FRAME_NOISE.hover_m
+    noisy = companion_noise_args(_sitl_mission_cfg(tmp_path, "--noise-deg", "0.1"))
+    assert float(arg(noisy, "--noise-deg")) == 0.1
+    assert float(arg(noisy, "--hover-error-m")) == FRAME_NOISE.hover_m
+    assert companion_noise_args(_sitl_mission_cfg(tmp_path, "--sitl-predict-step")) == ()
+    probe = _sitl_mission_cfg(tmp_path, "--explore", "probe")
+    assert companion_noise_args(probe) == ()
+
+
+def test_sitl_final_hold_option(tmp_path: Path) -> None:
+    assert _sitl_mission_cfg(tmp_path).fleet.sitl.final_hold_s == 0.0
+    cfg = _sitl_mission_cfg(tmp_path, "--sitl-final-hold-s", "10")
+    assert cfg.fleet.sitl.final_hold_s == 10.0 and cfg.to_dict()["sitl_final_hold_s"] == 10.0
+    with pytest.raises(ValueError, match="--sitl-final-hold-s"):
+        _sitl_mission_cfg(tmp_path, "--sitl-final-hold-s", "-1")
