@@ -88,6 +88,7 @@ class SitlFleet:
         self.tlog = tlog
         self.personality = personality if personality is not None else ArduCopter()
         self.host = "127.0.0.1"
+        self.altitude_m: float | None = None  # the mission altitude (companion_args)
         self.origins_xy = [snap_to_e7(self.geo, xy) for xy in starts_xy]
         self.processes: list[SitlProcess] = []
         self.vehicles: list[SitlVehicle] = []
@@ -185,6 +186,14 @@ class SitlFleet:
             raise
 
     # ---- prepare ---------------------------------------------------------------------------
+    def companion_args(self, k: int) -> tuple[str, ...]:
+        """The companion's hold altitude: the mission's (``altitude_m``, set by the mission
+        before the companions start). Without it a companion of a silent mission, which never
+        hears an announcement's altitude, held where NAV_TAKEOFF left the vehicle (9.96 m of
+        10, measured: ArduCopter reports the take-off done within a few centimetres)."""
+        alt = self.altitude_m
+        return () if alt is None else ("--altitude-m", repr(float(alt)))
+
     def prepare(self, altitude_m: float, *, events: Any = None) -> None:
         """Every vehicle at once: streams, EKF ready, GUIDED, armed, at ``altitude_m``."""
         errors: dict[int, BaseException] = {}

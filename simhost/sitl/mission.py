@@ -45,6 +45,7 @@ def start_fleet(m: FleetHost) -> SitlFleet:
         tlog=m.tlog,
         signing_key=m.signing_key,
     )
+    fleet.altitude_m = cfg.fleet.altitude_m  # the companions' --altitude-m (companion_args)
     m._stack.callback(m._read_fleet)  # after the fleet is closed
     m._stack.callback(fleet.close)  # every process ended by its pid, on every way out
     fleet.start()

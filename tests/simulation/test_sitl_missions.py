@@ -100,6 +100,8 @@ def test_sitl_silent_mission_on_a_non_circle_formation(tmp_path: Path) -> None:
     assert rep["summary"]["radio_during_silence"] == 0
     assert rep["timing"]["minimum"]["vehicles"]["wpnav_speed_mps"] > 0
     assert rep["summary"]["half_moves"] == 0
+    for k, rec in rep["sitl"].items():  # the companions hold the mission altitude (--altitude-m)
+        assert rec["target_altitudes_m"] in ([], [10.0]), (k, rec["target_altitudes_m"])
 
 
 @pytest.mark.timeout(60)
