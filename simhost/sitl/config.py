@@ -17,6 +17,10 @@ DEFAULT_GEO = GeoOrigin()  # ArduPilot SITL's default site
 DEFAULT_BOOT_TIMEOUT_S = 180.0
 #: round timeout on SITL: a first round of Table 9 moves up to 15 m (flight and settling)
 SITL_ROUND_TIMEOUT_S = 60.0
+#: a companion's probe query waits this long (simulated seconds) beyond its move model's flight
+#: time: ArduCopter settles 2-6 s after a hop of 0.1-5 m (the built-in default 2 s made every
+#: probe of a SITL probe mission time out: "probe seq 1: error reply b'Timeout'", measured)
+SITL_PROBE_TIMEOUT_S = 20.0
 
 
 @dataclass(frozen=True)
@@ -57,7 +61,8 @@ class SitlConfig:
     final_hold_s: float = 0.0
 
     def companion_args(self) -> tuple[str, ...]:
-        return ("--hold-trim",) if self.hold_trim else ()
+        trim = ("--hold-trim",) if self.hold_trim else ()
+        return (*trim, "--probe-timeout-s", repr(SITL_PROBE_TIMEOUT_S / self.speedup))
 
     def frame_model(self) -> FrameNoise | None:
         """The frame noise the companions of a predict mission assume (simhost.mission.noise)."""

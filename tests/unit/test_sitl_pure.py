@@ -117,6 +117,13 @@ def test_sitl_predict_companions_fuse_with_the_frame_noise(tmp_path: Path) -> No
     assert companion_noise_args(probe) == ()
 
 
+def test_sitl_companions_wait_for_arducopter_to_settle_on_a_probe(tmp_path: Path) -> None:
+    from simhost.sitl.config import SITL_PROBE_TIMEOUT_S
+
+    args = _sitl_mission_cfg(tmp_path, "--sitl-speedup", "2").fleet.sitl.companion_args()
+    assert float(args[args.index("--probe-timeout-s") + 1]) == SITL_PROBE_TIMEOUT_S / 2
+
+
 def test_sitl_final_hold_option(tmp_path: Path) -> None:
     assert _sitl_mission_cfg(tmp_path).fleet.sitl.final_hold_s == 0.0
     cfg = _sitl_mission_cfg(tmp_path, "--sitl-final-hold-s", "10")
