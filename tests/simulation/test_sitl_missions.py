@@ -33,10 +33,10 @@ def test_ten_sitl_fly_the_circle_while_mavproxy_fetches_parameters(
     """Ten ArduCopter SITL fly the paper's circle from Table 9 (predict, noise-free); during the
     rounds MAVProxy on FY03's SERIAL2 fetches every parameter from the real autopilot and the
     companions are unaffected (every round reported, none late). Four rounds with the plain
-    predict step (``--sitl-predict-step``): it follows the plan's fast first rounds (planned 0.048 m after
-    four), where the default fused companions lag the plan for three rounds (0.11-0.86 m after
-    four, measured) and only win from round 8 on (docs/sitl.md); the fused path is flown by the
-    silent and the fault tests."""
+    predict step (``--sitl-predict-step``), which follows the plan's fast first rounds (planned
+    0.048 m after four), where the default fused companions lag the plan for three rounds
+    (0.11-0.86 m after four, measured) and only win from round 8 on (docs/sitl.md); the fused
+    path is flown by the silent and the fault tests."""
     binary = sitl_binary()
     if not mavproxy_available():
         pytest.skip("mavproxy.py not installed (pip install -e '.[test]')")
