@@ -35,7 +35,7 @@ def test_ten_sitl_fly_the_circle_while_mavproxy_fetches_parameters(
     companions are unaffected (every round reported, none late). Four rounds with the plain
     predict step (``--sitl-predict-step``), which follows the plan's fast first rounds (planned
     0.048 m after four), where the default fused companions lag the plan for three rounds
-    (0.11-0.86 m after four, measured) and only win from round 8 on (docs/sitl.md); the fused
+    (0.11-0.86 m after four, measured) and win only on longer missions (docs/sitl.md); the fused
     path is flown by the silent and the fault tests."""
     binary = sitl_binary()
     if not mavproxy_available():
