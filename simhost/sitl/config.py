@@ -34,8 +34,9 @@ class FrameNoise:
     the emitters' offsets as a per-round hover of 2 cm, the receiver's own frame error as a slow
     drift of 5 mm per round (so its fixes are averaged over several rounds) and the bearings
     at 0.005 degrees: chosen with ``benchmarks/sitl_frame_model.py`` (the Table 9 mission in a
-    world whose frame errors are 1-1.5 cm, fresh or slowly varying), where this setting gave
-    the smallest worst case and beat the plain predict step when the frame error is fresh."""
+    world whose frame errors are 1-1.5 cm, fresh or slowly varying): the small bearing noise
+    matters most; this setting beat the plain predict step when the frame error changes from
+    round to round and matched it when it stays."""
 
     noise_deg: float = 0.005
     hover_m: float = 0.02
