@@ -32,11 +32,16 @@ def test_ten_sitl_fly_the_circle_while_mavproxy_fetches_parameters(
 ) -> None:
     """Ten ArduCopter SITL fly the paper's circle from Table 9 (predict, noise-free); during the
     rounds MAVProxy on FY03's SERIAL2 fetches every parameter from the real autopilot and the
-    companions are unaffected (every round reported, none late)."""
+    companions are unaffected (every round reported, none late). Four rounds with the plain
+    predict step (``--sitl-predict-step``), which follows the plan's fast first rounds (planned
+    0.048 m after four), where the default fused companions lag the plan for three rounds
+    (0.11-0.86 m after four, measured) and win only on longer missions (docs/sitl.md); the fused
+    path is flown by the silent and the fault tests."""
     binary = sitl_binary()
     if not mavproxy_available():
         pytest.skip("mavproxy.py not installed (pip install -e '.[test]')")
     args = mission_args(
+        "--sitl-predict-step",
         "--rounds",
         "4",
         "--sitl-speedup",
@@ -100,6 +105,8 @@ def test_sitl_silent_mission_on_a_non_circle_formation(tmp_path: Path) -> None:
     assert rep["summary"]["radio_during_silence"] == 0
     assert rep["timing"]["minimum"]["vehicles"]["wpnav_speed_mps"] > 0
     assert rep["summary"]["half_moves"] == 0
+    for k, rec in rep["sitl"].items():  # the companions hold the mission altitude (--altitude-m)
+        assert rec["target_altitudes_m"] in ([], [10.0]), (k, rec["target_altitudes_m"])
 
 
 @pytest.mark.timeout(60)
