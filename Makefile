@@ -10,8 +10,12 @@ LOCK := requirements.lock
 LOCK_VENV := .venv-lock
 
 # make test runs on TEST_WORKERS pytest-xdist workers (tests/conftest.py: longest first, shared
-# fixtures grouped, exclusive tests alone); TEST_WORKERS=0 runs in one process.
-TEST_WORKERS ?= 2
+# fixtures grouped, exclusive tests alone); TEST_WORKERS=0 runs in one process. 4 on 2 cores:
+# the missions wait on simulated time and sockets as much as they compute (measured from a
+# fresh clone: 2 workers 16 min 24 s at load 6-13, 3 workers 11 min 45 s, 4 workers 10 min 12 s,
+# 1.8 cores busy on average). make check (unit + contract: pure computation) uses CHECK_WORKERS.
+TEST_WORKERS ?= 4
+CHECK_WORKERS ?= 2
 
 .PHONY: demo test check lint format bench clean venv lock
 
@@ -38,7 +42,7 @@ test: $(STAMP)
 
 # the inner loop: unit and contract tests (no sockets, no processes)
 check: $(STAMP)
-	$(PY) -m pytest -q -n $(TEST_WORKERS) tests/unit tests/contract
+	$(PY) -m pytest -q -n $(CHECK_WORKERS) tests/unit tests/contract
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff format --check .

@@ -29,10 +29,18 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
+#: Linux's default ephemeral range starts at 32768 (``net.ipv4.ip_local_port_range`` 32768
+#: 60999): every client socket (a companion's MAVLink or Zenoh connection) takes a port there at
+#: random, so a base chosen there was taken between the check and the mission's bind ("Address
+#: already in use", measured with 4 test workers). Bases are chosen below it.
+EPHEMERAL_LOW = 32768
+
+
 def free_base_port(
-    count: int, stride: int = PORT_STRIDE, low: int = 20000, high: int = 60000
+    count: int, stride: int = PORT_STRIDE, low: int = 20000, high: int = EPHEMERAL_LOW
 ) -> int:
-    """A base port B with B + stride*i free for every i in range(count) (simhost vehicles)."""
+    """A base port B with B + stride*i free for every i in range(count) (simhost vehicles),
+    all below the ephemeral range."""
     rnd = random.Random()
     for _ in range(500):
         base = rnd.randrange(low, high - stride * count)

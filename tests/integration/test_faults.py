@@ -115,6 +115,7 @@ def test_the_mission_cli_builds_fault_options_from_the_registry() -> None:
         "sitl_wind": None,
         "gps_glitch": [],
         "gps_loss": [],
+        "mavsdk_handover": [],
     }
     for fault in faults.FAULTS:  # every option is on the command line, in its group
         assert any(fault.option in a.option_strings for a in parser._actions), fault.option
