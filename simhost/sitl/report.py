@@ -63,7 +63,9 @@ def add_sitl_report(rep: dict[str, Any], records: dict[str, dict[str, Any]], cfg
             else None
         ),
         "live_vs_planned_why": LIVE_VS_PLAN_WHY,
-        "final_hold_s": cfg.fleet.sitl.final_hold_s,
+        "final_hold_s": getattr(
+            cfg.fleet.sitl, "final_hold_s", None
+        ),  # ArduCopter only (PX4: its wander hold)
         "max_final_hold_truth_wander_m": _worst_hold(recs, "truth_wander_m"),
         "max_final_hold_ekf_vs_truth_m": _worst_hold(recs, "ekf_vs_truth_max_m"),
     }
