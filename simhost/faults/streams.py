@@ -165,8 +165,12 @@ class GcsStreams(Fault):
     def evaluate(cls, row: str, run: CaseRun, checks: dict[str, bool]) -> Evidence:
         evs = run.fault_events("gcs_streams")
         checks["rates changed"] = bool(evs)
+        # kept: no gap over 1 s; at load 20 the rate's return was timed at 1.87 s while the
+        # longest gap was 0.27 s (the stream never stopped)
         checks["position stream kept or back within 1 s"] = all(
-            e["restored_after_s"] is not None and e["restored_after_s"] <= 1.0 for e in evs
+            e["max_gap_s"] <= 1.0
+            or (e["restored_after_s"] is not None and e["restored_after_s"] <= 1.0)
+            for e in evs
         )
         # the stream the companion asked again (10 Hz) against the slowed 1 Hz: at load 20 (4 test
         # workers) the second second held 4.9-9 Hz while the vehicle server caught up

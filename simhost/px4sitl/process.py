@@ -301,7 +301,7 @@ class Px4Spec:
     home_lon_e7: int
     speed_factor: float = 1.0
     model: str = "sihsim_quadx"
-    nice: int = 19
+    nice: int = 0  # 19 starved PX4's real-time simulation at load 20 (setpoints 0.4 m low)
     params: tuple[tuple[str, float], ...] = ()  # set at boot, before the commander starts
 
     @property

@@ -48,6 +48,7 @@ def _px4_in(folder: Path) -> list[str]:
     return out
 
 
+@pytest.mark.exclusive  # real-time SIH physics and EKF: at load 20 altitudes and modes drifted
 @pytest.mark.timeout(480)
 def test_px4_faults_the_px4_way_are_passing_rows(tmp_path: Path) -> None:
     case = px4_combined_case(str(px4_dir()))
