@@ -133,15 +133,7 @@ class KillCompanion(Fault):
             checks[
                 "PX4's offboard-loss failsafe took the orphaned vehicle (OFFBOARD, then Hold)"
             ] = all("AUTO.LOITER" in m[4:] or "POSCTL" in m[4:] for m in modes.values())
-            import numpy as np
-
-            drift = [
-                float(np.hypot(*(np.asarray(r["live_xy"][e["uav"]]) - np.asarray(
-                    rep["rounds"][max(e["round"] - 1, 0)]["live_xy"][e["uav"]]))))
-                for e in kills
-                for r in rep["rounds"]
-                if r["round"] >= e["round"]
-            ]  # fmt: skip
+            drift = _orphan_drift_m(rep, kills)
             # two instants of a +-0.5-0.9 m GPS-grade wander (measured) may be 1.5 m apart; the
             # altitude tells a hold from PX4's default action (descend and land)
             checks["it holds where it was (truth within 1.5 m of the round before the kill)"] = (
@@ -159,15 +151,7 @@ class KillCompanion(Fault):
         elif vehicles == "sitl":
             # real ArduCopter never matches the plan to float32; what matters there is what
             # GUID_TIMEOUT does: it concerns velocity/attitude targets, a position target is held
-            import numpy as np
-
-            drift = [
-                float(np.hypot(*(np.asarray(r["live_xy"][e["uav"]]) - np.asarray(
-                    rep["rounds"][max(e["round"] - 1, 0)]["live_xy"][e["uav"]]))))
-                for e in kills
-                for r in rep["rounds"]
-                if r["round"] >= e["round"]
-            ]  # fmt: skip
+            drift = _orphan_drift_m(rep, kills)
             checks["the orphaned vehicle holds its last target (within 0.15 m)"] = (
                 max(drift, default=0.0) <= 0.15
             )
@@ -184,3 +168,17 @@ class KillCompanion(Fault):
             for e in kills
         )
         return Evidence(happened, len(kills), 0)
+
+
+def _orphan_drift_m(rep: dict[str, Any], kills: list[dict[str, Any]]) -> list[float]:
+    """How far each killed companion's vehicle is (truth), in every round from its kill on, from
+    where it was the round before the kill."""
+    import numpy as np
+
+    return [
+        float(np.hypot(*(np.asarray(r["live_xy"][e["uav"]]) - np.asarray(
+            rep["rounds"][max(e["round"] - 1, 0)]["live_xy"][e["uav"]]))))
+        for e in kills
+        for r in rep["rounds"]
+        if r["round"] >= e["round"]
+    ]  # fmt: skip
