@@ -47,7 +47,7 @@ class Watcher:
         self.subs = [
             session.declare_subscriber(keys.status_key(RUN, uav), self._on_status),
             session.liveliness().declare_subscriber(
-                keys.alive_key(RUN, uav), lambda s: self.alive.set(), history=True
+                keys.alive_key(RUN, uav), self._on_alive, history=True
             ),
         ]
         # BLOCK, not Zenoh's default DROP: the robustness tests put hundreds of payloads in a
@@ -65,6 +65,11 @@ class Watcher:
     def last(self) -> CompanionStatus | None:
         with self.lock:
             return self.statuses[-1] if self.statuses else None
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        # a stopped companion's token going away is a DELETE: not a sign of the next one
+        if sample.kind == zenoh.SampleKind.PUT:
+            self.alive.set()
 
     def wait_status(self, pred: Callable[[CompanionStatus], bool], timeout_s: float = 10.0):
         deadline = time.monotonic() + timeout_s

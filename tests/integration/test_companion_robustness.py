@@ -270,6 +270,10 @@ def test_sigterm_stops_within_2_s_and_restart_rejoins_next_round(
     w.round_pub.put(encode(ann1))
     w.obs_pub.put(encode(observation(v, ann1)))
     w.wait_status(lambda s: s.round == 1 and s.state == "done")
+    # "done" is said once the setpoint is written; the vehicle's server thread applies it after
+    deadline = time.monotonic() + 5.0
+    while np.hypot(*(v.position_xy - F.desired_xy(UAV))) >= 1e-4 and time.monotonic() < deadline:
+        time.sleep(0.01)
     assert np.hypot(*(v.position_xy - F.desired_xy(UAV))) < 1e-4
     assert cp2.stop() == 0
 

@@ -177,18 +177,27 @@ def test_companion_cannot_publish_as_another(mission: Mission) -> None:
     # the router announces the simhost's subscriber to companion 3 (declarations are allowed)...
     assert _wait(lambda: forged.matching_status.matching)
     own = mission.keep(_publisher_when_matched(mission.uav[3], keys.status_key(RUN, 3)))
+    # "matching" may still be an earlier test's subscriber that the router has not forgotten
+    # yet: the route to this one is proven by a marker heard (put again until it is)
+    assert _wait(lambda: own.put(b"route-3") or "route-3" in _payloads(seen)), "no route"
     # ...but drops its puts on another drone's keys, whatever the API used
     forged.put(b"forged-4")
     mission.uav[3].put(keys.status_key(RUN, 4), b"forged-4")
     mission.uav[3].put(keys.bearings_key(RUN, 4), b"forged-bearings")
     mission.uav[3].put(keys.round_key(RUN), b"forged-round")
+    # one session, one link, in order: once the marker put after them is heard, they would be too
     own.put(b"marker-3")
-    assert seen.wait_for(keys.status_key(RUN, 3))
-    assert seen.keys() == [keys.status_key(RUN, 3)]
+    assert _wait(lambda: "marker-3" in _payloads(seen))
+    assert set(seen.keys()) == {keys.status_key(RUN, 3)}
     # positive control: the genuine companion 4 is heard on the same subscriber
     mission.keep(_publisher_when_matched(mission.uav[4], keys.status_key(RUN, 4))).put(b"real-4")
     assert seen.wait_for(keys.status_key(RUN, 4))
-    assert [p for _, p, _ in seen.items] == [b"marker-3", b"real-4"]
+    assert [p for p in _payloads(seen) if p != "route-3"] == ["marker-3", "real-4"]
+
+
+def _payloads(inbox: Inbox) -> list[str]:
+    with inbox._lock:
+        return [p.decode() for _, p, _ in inbox.items]
 
 
 def test_companion_cannot_read_another_drones_bearings(mission: Mission) -> None:
