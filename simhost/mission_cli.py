@@ -16,12 +16,13 @@ router, vehicle or companion starts.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
 
 from companion.explore import DEFAULT_MISSION_EXPLORE, explore_mode_names
-from companion.peje.params import SearchParams
+from companion.peje.params import InvalidSearchParams, SearchParams
 from protocol.formation_cli import add_formation_arguments, formation_from_args
 from protocol.geometry import Formation
 from protocol.ids import DEFAULT_BASE_PORT
@@ -49,6 +50,9 @@ from simhost.report import report_passed
 from simhost.sensor import SNAPSHOT_INTERVAL_S
 from simhost.sitl import config as sitl_config
 from simhost.vehicle.registry import DEFAULT_PERSONALITY, PERSONALITIES
+
+_S = SearchParams()
+_SEARCH_OPTIONS = (("grid_w", "w"), ("grid_h", "h"), ("step0_m", "step0_m"), ("n_inter", "n_inter"))
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -149,6 +153,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default="127.0.0.1",
         help="address the vehicles' MAVLink TCP servers listen on (0.0.0.0: every interface)",
     )
+    g = p.add_argument_group("probe search (ADNS, docs/peje.md; the companions get the same)")
+    g.add_argument("--grid-w", type=int, help=f"w, grid divisions east (even) [{_S.w}]")
+    g.add_argument("--grid-h", type=int, help=f"h, grid divisions north (even) [{_S.h}]")
+    g.add_argument("--step0-m", type=float, help=f"ΔS0, initial grid spacing, m [{_S.step0_m}]")
+    g.add_argument("--n-inter", type=int, help=f"N_inter, refinements per round [{_S.n_inter}]")
     p.add_argument("--generations", type=int, help="planner generations (GA)")
     p.add_argument("--population", type=int, help="planner population (GA)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -261,6 +270,7 @@ def _config(args: argparse.Namespace, formation: Formation, start: str) -> Missi
             generations=args.generations,
             population=args.population,
             seed=args.seed,
+            search=_search(args),
         ),
         formation=formation,
         out_dir=args.out,
@@ -324,11 +334,30 @@ def run(args: argparse.Namespace) -> int:
     return 0 if report_passed(rep) else 3
 
 
+def _search(args: argparse.Namespace) -> tuple[tuple[str, float], ...]:
+    """The ADNS search options given, over SITL's probe default: each probe on real ArduCopter
+    is a hop and its settling, about 9.5 s (docs/sitl.md), not an instant."""
+    given = {f: getattr(args, a) for a, f in _SEARCH_OPTIONS if getattr(args, a) is not None}
+    if getattr(args, "vehicles", "sim") == "sitl" and args.explore == "probe":
+        sitl = dataclasses.asdict(sitl_config.SITL_PROBE_SEARCH)
+        given = {f: v for f, v in sitl.items() if v != getattr(_S, f) and f != "n_adj"} | given
+    try:
+        SearchParams(**given)
+    except InvalidSearchParams as exc:
+        flag = next(a for a, f in _SEARCH_OPTIONS if f == exc.field).replace("_", "-")
+        raise ValueError(f"--{flag} {exc.value!r}: {str(exc).split(': ', 1)[1]}") from None
+    return tuple(sorted(given.items()))
+
+
 def _round_timeout_s(args: argparse.Namespace) -> float:
     if args.round_timeout_s is not None:
         return float(args.round_timeout_s)
     if getattr(args, "vehicles", "sim") == "sitl":  # flights and settling on real ArduCopter
-        return sitl_config.SITL_ROUND_TIMEOUT_S / max(1.0, args.sitl_speedup) + 10.0
+        base_s = sitl_config.SITL_ROUND_TIMEOUT_S
+        if args.explore == "probe":  # each probe a hop and its settling
+            s = SearchParams(**dict(_search(args)))
+            base_s += s.n_inter * (s.w + 1) * (s.h + 1) * sitl_config.SITL_PROBE_S
+        return base_s / max(1.0, args.sitl_speedup) + 10.0
     if getattr(args, "vehicles", "sim") == px4_config.KIND:
         return px4_config.PX4_ROUND_TIMEOUT_S / max(1.0, args.px4_speed_factor or 1.0) + 10.0
     return 600.0 if (args.explore == "probe" and args.dynamics == "kinematic") else 10.0

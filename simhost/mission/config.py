@@ -177,6 +177,10 @@ class PlanConfig:
     generations: int | None = None
     population: int | None = None
     seed: int = 1
+    #: the ADNS search (w, h, ΔS0, N_inter) where it differs from SearchParams' defaults, as
+    #: ``(field, value)`` pairs: ``--grid-w --grid-h --step0-m --n-inter``; on SITL a probe
+    #: mission's smaller default (``simhost.sitl.config.SITL_PROBE_SEARCH``)
+    search: tuple[tuple[str, float], ...] = ()
 
 
 @dataclass(frozen=True)

@@ -59,7 +59,9 @@ def make_plan(
     start = start_positions(
         cfg.start if cfg.start is not None else default_start_spec(formation), formation
     )
-    params = SearchParams() if cfg.rounds is None else SearchParams(n_adj=cfg.rounds)
+    params = SearchParams(**dict(cfg.search))
+    if cfg.rounds is not None:
+        params = dataclasses.replace(params, n_adj=cfg.rounds)
     info: dict[str, Any] = {"algorithm": cfg.algorithm}
     if cfg.schedule_file:
         schedule = load_schedule(cfg.schedule_file)

@@ -4,7 +4,8 @@
 
 * :meth:`start`: claims free instance numbers (:func:`~simhost.px4sitl.process.claim_instances`:
   unique on the machine, so missions and tests side by side never clash), starts one
-  ``bin/px4 -i N`` per drone in ``<out>/px4/FY0k/`` (nice 19), MAV_SYS_ID ``sysid_of(k)``, home
+  ``bin/px4 -i N`` per drone in ``<out>/px4/FY0k/`` (nice -10 as root:
+  :func:`~simhost.px4sitl.process.default_nice`), MAV_SYS_ID ``sysid_of(k)``, home
   (SIH_LOC_LAT0/LON0) at the drone's formation start on the 1e-7 degree grid, and opens the
   ground station link (UDP, ``18470 + N``) and the SIH truth link (``19410 + N``) of each.
 * :meth:`prepare`: on every vehicle at once, as a PX4 ground station does: global position and
@@ -37,6 +38,7 @@ from simhost.px4sitl.process import (
     Px4Process,
     Px4Spec,
     claim_instances,
+    default_nice,
     release_instance,
 )
 from simhost.px4sitl.tap import OnboardTap
@@ -80,7 +82,7 @@ class Px4Fleet:
         tlog: Any = None,
         signing_key: bytes | None = None,
         instances: Sequence[int] | None = None,
-        nice: int = 19,
+        nice: int | None = None,
     ) -> None:
         from simhost.vehicle.px4 import PX4
 
@@ -93,7 +95,7 @@ class Px4Fleet:
         self.tlog = tlog
         self.signing_key = signing_key  # PX4 SITL here runs unsigned (docs/sitl.md)
         self.personality = PX4()
-        self.nice = nice
+        self.nice = default_nice() if nice is None else nice
         self.host = "127.0.0.1"
         self.starts_xy = [np.asarray(xy, dtype=float) for xy in starts_xy]
         self.origins_xy = [np.array(self.geo.snap(float(x), float(y))) for x, y in self.starts_xy]

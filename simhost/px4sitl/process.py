@@ -289,6 +289,19 @@ def params_rc(sysid: int, params: dict[str, float] | None = None) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: PX4 SITL with SIH is a real-time simulation (no lockstep): starved of CPU, its physics, EKF2
+#: and controllers step late and the vehicle drifts (at nice 19 and load 20: setpoints 0.4 m
+#: low, modes changed late). On a drone the autopilot has a processor of its own; here, as root,
+#: a higher priority than the mission's other processes stands in for it.
+PRIVILEGED_NICE = -10
+
+
+def default_nice() -> int:
+    """The instances' nice value: :data:`PRIVILEGED_NICE` as root (a negative nice needs it),
+    else 0 (the other processes' own)."""
+    return PRIVILEGED_NICE if os.geteuid() == 0 else 0
+
+
 @dataclass(frozen=True)
 class Px4Spec:
     """How to start one instance."""
@@ -301,7 +314,7 @@ class Px4Spec:
     home_lon_e7: int
     speed_factor: float = 1.0
     model: str = "sihsim_quadx"
-    nice: int = 0  # 19 starved PX4's real-time simulation at load 20 (setpoints 0.4 m low)
+    nice: int = 0  # see default_nice()
     params: tuple[tuple[str, float], ...] = ()  # set at boot, before the commander starts
 
     @property

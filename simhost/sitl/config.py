@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from companion.peje.params import SearchParams
 from simhost.sitl.geodesy import GeoOrigin
 from simhost.sitl.process import ENV_BINARY, default_defaults, resolve_binary
 
@@ -21,6 +22,13 @@ SITL_ROUND_TIMEOUT_S = 60.0
 #: time: ArduCopter settles 2-6 s after a hop of 0.1-5 m (the built-in default 2 s made every
 #: probe of a SITL probe mission time out: "probe seq 1: error reply b'Timeout'", measured)
 SITL_PROBE_TIMEOUT_S = 20.0
+#: a probe on SITL (simulated seconds): the hop, ArduCopter's settling, the observation (9.5 s
+#: measured in round 0 of a Table 9 probe mission); a probe round's timeout allows this per probe
+SITL_PROBE_S = 12.0
+#: a SITL probe mission's ADNS search unless given (``--grid-w --grid-h --n-inter --step0-m``):
+#: the paper's 5 x 5 grid and 10 refinements are up to 250 probes a round, 40 min of flying on
+#: real ArduCopter; this one is at most 27 (docs/sitl.md, "Probe mode on SITL")
+SITL_PROBE_SEARCH = SearchParams(w=2, h=2, n_inter=3)
 
 
 @dataclass(frozen=True)

@@ -99,10 +99,10 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
-def _check_live_equals_plan(rep: dict[str, Any]) -> None:
+def _check_live_equals_plan(rep: dict[str, Any], rounds: int = 30) -> None:
     assert rep["complete"] is True
     assert rep["summary"]["late_reports"] == 0
-    assert len(rep["rounds"]) == len(rep["plan"]["schedule"]) == 30
+    assert len(rep["rounds"]) == len(rep["plan"]["schedule"]) == rounds
     for r in rep["rounds"]:
         assert r["max_live_vs_planned_m"] <= FLOAT32_M, r["round"]
         assert set(r["states"].values()) <= {"done"}, r["states"]
@@ -193,13 +193,29 @@ def test_hidden_emitter_ids_mission_as_accurate_and_counted(
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(450)  # 30 probe rounds: 105 s at load 30; its mission's own limit is 400 s
+@pytest.mark.timeout(300)  # 10 probe rounds: 15 s idle (30 rounds took 58-133 s at load 8-17)
 def test_probe_mission_live_equals_plan(tmp_path: Path) -> None:
-    rep = _run_mission(tmp_path, "--explore", "probe", timeout_s=400.0)
-    _check_live_equals_plan(rep)
-    s = rep["summary"]
-    assert s["final_max_radial_dev_m"] <= TABLE11_MAX_RADIAL_M
-    assert s["final_max_angular_dev_deg"] <= TABLE11_MAX_ANGULAR_DEG
+    """The probe mechanism live (every candidate flown to and measured over Zenoh) equals its
+    plan; ten rounds check that mechanism (the issue's "shorter missions where a mission only
+    checks a mechanism") and already meet Table 11 (final 0.6 mm, seed 3)."""
+    rep = _run_mission(tmp_path, "--explore", "probe", "--rounds", "10", timeout_s=240.0)
+    _check_live_equals_plan(rep, rounds=10)
+    assert (
+        rep["summary"]["final_max_error_m"] <= 1e-3
+    )  # 0.6 mm (seed 3); 30 rounds: see the next test
     probes = rep["counters"]["probe_replies_per_uav"]
-    assert sum(probes.values()) > 1000
+    assert sum(probes.values()) > 10_000  # 15 750 with seed 3: about 200 a receiver-round
     assert rep["counters"]["sensor"].get("probe_rejected_wrong_round", 0) == 0
+
+
+def test_the_30_round_probe_plan_meets_table_11() -> None:
+    """The paper's probe mission (30 rounds, seed 3, float32 transport) as planned; the live
+    mission equals its plan (the test above, on ten rounds), so this is its final accuracy."""
+    from protocol.geometry import PAPER_FORMATION
+    from simhost.planner import plan, table9_xy
+    from simhost.report import deviations
+
+    r = plan(table9_xy(), explore="probe", seed=3, float32_transport=True)
+    dev = deviations(r.positions_xy[-1], PAPER_FORMATION.all_desired_xy())
+    assert max(map(abs, dev["radial_m"])) <= TABLE11_MAX_RADIAL_M
+    assert max(map(abs, dev["angular_deg"])) <= TABLE11_MAX_ANGULAR_DEG

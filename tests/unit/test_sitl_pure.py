@@ -130,3 +130,31 @@ def test_sitl_final_hold_option(tmp_path: Path) -> None:
     assert cfg.fleet.sitl.final_hold_s == 10.0 and cfg.to_dict()["sitl_final_hold_s"] == 10.0
     with pytest.raises(ValueError, match="--sitl-final-hold-s"):
         _sitl_mission_cfg(tmp_path, "--sitl-final-hold-s", "-1")
+
+
+def test_a_sitl_probe_mission_searches_a_smaller_grid_and_waits_for_its_probes(
+    tmp_path: Path,
+) -> None:
+    """Each probe on ArduCopter is a hop and its settling (SITL_PROBE_S): a SITL probe mission
+    takes SITL_PROBE_SEARCH unless told otherwise, and its round timeout covers every probe of a
+    round; the built-in vehicles keep the paper's search."""
+    import argparse
+
+    from companion.peje.params import SearchParams
+    from simhost import mission_cli
+    from simhost.sitl.config import SITL_PROBE_S, SITL_PROBE_SEARCH, SITL_ROUND_TIMEOUT_S
+
+    probe = _sitl_mission_cfg(tmp_path, "--explore", "probe", "--sitl-speedup", "3")
+    s = SearchParams(**dict(probe.plan.search))
+    assert (s.w, s.h, s.n_inter) == (SITL_PROBE_SEARCH.w, SITL_PROBE_SEARCH.h, 3)
+    n_probes = s.n_inter * (s.w + 1) * (s.h + 1)
+    expected_s = (SITL_ROUND_TIMEOUT_S + n_probes * SITL_PROBE_S) / 3 + 10.0
+    assert probe.conductor.round_timeout_s == pytest.approx(expected_s)
+    given = _sitl_mission_cfg(tmp_path, "--explore", "probe", "--n-inter", "2", "--grid-w", "4")
+    assert dict(given.plan.search) == {"w": 4, "h": 2, "n_inter": 2}
+    assert _sitl_mission_cfg(tmp_path).plan.search == ()  # predict: no probes
+    p = argparse.ArgumentParser()
+    mission_cli.add_arguments(p)
+    assert mission_cli.config_from_args(p.parse_args(["--explore", "probe"])).plan.search == ()
+    with pytest.raises(ValueError, match="--grid-h 3: must be an even integer"):
+        _sitl_mission_cfg(tmp_path, "--grid-h", "3")
