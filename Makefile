@@ -35,13 +35,21 @@ lock:
 		--no-emit-index-url --no-emit-find-links --strip-extras -o $(LOCK) pyproject.toml
 
 demo: $(STAMP)
+	$(BYTECODE)
 	$(PY) -m simhost.demo
 
+# Byte-compile the tree first: with PYTHONDONTWRITEBYTECODE set (as on this machine and in CI)
+# every companion, mission and worker process would compile the project's modules again (ten
+# companions or more a mission; importing the companion: 0.42 s of CPU uncompiled, 0.35 s compiled).
+BYTECODE := $(PY) -m compileall -q -j 0 companion simhost protocol tests
+
 test: $(STAMP)
+	$(BYTECODE)
 	$(PY) -m pytest -q --durations=25 -n $(TEST_WORKERS) --dist loadgroup
 
 # the inner loop: unit and contract tests (no sockets, no processes)
 check: $(STAMP)
+	$(BYTECODE)
 	$(PY) -m pytest -q -n $(CHECK_WORKERS) tests/unit tests/contract
 
 lint: $(STAMP)

@@ -3,9 +3,12 @@
 ``make test`` runs on pytest-xdist workers (``-n 2 --dist loadgroup``); this file keeps that
 correct and balanced:
 
-* **Order**: the longest tests start first (``slow``, then ``simulation``, then
-  ``integration``, then the rest, each in collection order), so the short unit and contract
-  tests fill the workers at the end instead of one worker finishing a live mission alone.
+* **Order**: the longest tests start first (``slow``), then ``simulation`` and ``integration``
+  interleaved in proportion, then the rest, each in collection order: the short unit and
+  contract tests fill the workers at the end instead of one worker finishing a live mission
+  alone, and the integration tests, which mostly wait on simulated time and sockets (66 s of
+  CPU in 292 s, measured), run beside the missions, which compute (905 s in 1805 s), instead of
+  leaving a core idle for the last minutes of the run.
 * **Shared fixtures stay shared**: a test that uses a module- (or wider) scoped fixture, e.g.
   a mission run once for several tests, is put in the ``xdist_group`` of that fixture, so the
   fixture runs once, on one worker. An explicit ``@pytest.mark.xdist_group(name)`` wins.
@@ -42,11 +45,23 @@ def rng() -> np.random.Generator:
 def _rank(item: pytest.Item) -> int:
     if item.get_closest_marker("slow"):
         return 0
-    if item.get_closest_marker("simulation"):
+    if item.get_closest_marker("simulation") or item.get_closest_marker("integration"):
         return 1
-    if item.get_closest_marker("integration"):
-        return 2
-    return 3
+    return 2
+
+
+def _order(items: list[pytest.Item]) -> list[pytest.Item]:
+    """``_rank`` order; within rank 1 the simulation and integration tests interleaved, each
+    kind at an even pace (its i-th of n at i / n), in collection order."""
+    ranked = sorted(items, key=_rank)  # stable: collection order within each rank
+    mid = [it for it in ranked if _rank(it) == 1]
+    sim = [it for it in mid if it.get_closest_marker("simulation")]
+    rest = [it for it in mid if not it.get_closest_marker("simulation")]
+    paced = [((i + 0.5) / len(sim), 0, it) for i, it in enumerate(sim)]
+    paced += [((i + 0.5) / len(rest), 1, it) for i, it in enumerate(rest)]
+    mixed = [it for _, _, it in sorted(paced, key=lambda t: t[:2])]
+    first = [it for it in ranked if _rank(it) == 0]
+    return first + mixed + [it for it in ranked if _rank(it) == 2]
 
 
 def _shared_fixture_group(item: pytest.Item) -> str | None:
@@ -69,7 +84,7 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             group = _shared_fixture_group(item)
             if group is not None:
                 item.add_marker(pytest.mark.xdist_group(group))
-    items.sort(key=_rank)  # stable: collection order within each rank
+    items[:] = _order(items)
 
 
 @contextlib.contextmanager

@@ -52,6 +52,9 @@ class RtlMidMission(DroneRoundFault):
         p = ctx.fleet.personality
         t_unix = time.time()
         result = command_mode(ctx, self.uav, p.rtl_mode)
+        # the wait's own start: the command's acknowledgement took its time (0.3 s and more at
+        # load 17), and a setpoint sent meanwhile came before the companion saw the mode
+        t_wait_unix = time.time()
         saw, saw_s, state, detail = wait_companion(
             ctx, self.uav, lambda s, _d: s == "failsafe", 3.0
         )
@@ -64,7 +67,7 @@ class RtlMidMission(DroneRoundFault):
             accepted=result == mav.MAV_RESULT_ACCEPTED,
             companion_saw=saw,
             companion_saw_after_s=saw_s,
-            t_unix_seen=t_unix + saw_s,
+            t_unix_seen=t_wait_unix + saw_s,
             companion_state=state,
             companion_detail=detail,
         )
