@@ -38,8 +38,8 @@ demo: $(STAMP)
 	$(BYTECODE)
 	$(PY) -m simhost.demo
 
-# Byte-compile the tree first: with PYTHONDONTWRITEBYTECODE set (as on this machine and in CI)
-# every companion, mission and worker process would compile the project's modules again (ten
+# Byte-compile the tree first: with PYTHONDONTWRITEBYTECODE set (as on this machine), a fresh
+# clone's companion, mission and worker processes would each compile the project again (ten
 # companions or more a mission; importing the companion: 0.42 s of CPU uncompiled, 0.35 s compiled).
 BYTECODE := $(PY) -m compileall -q -j 0 companion simhost protocol tests
 

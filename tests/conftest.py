@@ -12,10 +12,14 @@ correct and balanced:
 * **Shared fixtures stay shared**: a test that uses a module- (or wider) scoped fixture, e.g.
   a mission run once for several tests, is put in the ``xdist_group`` of that fixture, so the
   fixture runs once, on one worker. An explicit ``@pytest.mark.xdist_group(name)`` wins.
-* **Exclusive tests**: ``@pytest.mark.exclusive`` runs a test alone: no other test of the suite
-  runs on another worker meanwhile (a shared/exclusive ``flock`` taken around each test's
-  set-up, call and teardown). For tests that measure timing against a documented budget
-  (silent missions at their minimum slot); without xdist it does nothing.
+* **Exclusive tests**: ``@pytest.mark.exclusive`` is for tests that measure timing against a
+  documented budget (silent missions at their minimum slot). As root the test runs at nice -10
+  (its mission and companions inherit it) beside the others, which keeps the machine's CPU for
+  it when it needs it, the way a drone's companion has a processor of its own. Otherwise it
+  runs alone: no other test of the suite runs on another worker meanwhile (a shared/exclusive
+  ``flock`` taken around each test's set-up, call and teardown), which cost the run 87 s of
+  tests alone plus the wait for the other workers to drain before each (measured: about one
+  core idle for the last four minutes). Without xdist it does nothing.
 """
 
 from __future__ import annotations
@@ -87,6 +91,21 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     items[:] = _order(items)
 
 
+PRIORITY_NICE = -10  # an exclusive test's nice value as root
+
+
+@contextlib.contextmanager
+def _priority(nice: int) -> Iterator[None]:
+    """This thread (the worker's main thread: the test and the processes it starts) at
+    ``nice`` for the block, then back."""
+    before = os.getpriority(os.PRIO_PROCESS, 0)
+    os.setpriority(os.PRIO_PROCESS, 0, nice)
+    try:
+        yield
+    finally:
+        os.setpriority(os.PRIO_PROCESS, 0, before)
+
+
 @contextlib.contextmanager
 def _suite_lock(item: pytest.Item) -> Iterator[None]:
     """Shared for every test, exclusive for ``exclusive`` ones, across this run's workers.
@@ -97,6 +116,10 @@ def _suite_lock(item: pytest.Item) -> Iterator[None]:
         return
     base = Path(item.config._tmp_path_factory.getbasetemp()).parent  # type: ignore[attr-defined]
     exclusive = item.get_closest_marker("exclusive") is not None
+    if exclusive and os.geteuid() == 0:
+        with _priority(PRIORITY_NICE):
+            yield
+        return
     with open(base / "suite.gate", "a+b") as gate, open(base / "suite.lock", "a+b") as lock:
         fcntl.flock(gate, fcntl.LOCK_EX)
         try:

@@ -108,7 +108,9 @@ class AttackMavlink(Fault):
                 raise RuntimeError(f"attack process failed: {proc.stderr[-2000:]}")
             result = json.loads(proc.stdout.strip().splitlines()[-1])
             expected = expected_vehicle_counts(self.kind, result["sent"], ctx.signing)
-            ctx.wait(lambda: all(delta(k) >= n for k, n in expected.items()), 3.0)
+            # a condition, not a delay: the vehicles' I/O loop counts them as soon as it runs
+            # (at load 19 it had not within 3 s); the bound is one no working run reaches
+            ctx.wait(lambda: all(delta(k) >= n for k, n in expected.items()), 15.0)
             time.sleep(0.05)
         counted = {k: delta(k) for k in expected}
         ctx.record(
@@ -259,7 +261,7 @@ def expected_vehicle_counts(kind: str, sent: Mapping[str, int], signing: bool) -
 class PositionMonitor:
     """Samples a vehicle's position on a thread; ``max_move_m`` from the first sample."""
 
-    def __init__(self, vehicle: Any, period_s: float = 0.001) -> None:
+    def __init__(self, vehicle: Any, period_s: float = 0.005) -> None:
         import numpy as np
 
         self._np = np

@@ -77,7 +77,11 @@ def test_boot_order_stream_requests_mode_change_and_setpoint_loss(
     assert set(boot["states"].values()) == {"waiting_guided"}
     for e in rep["faults"]["events"]:
         if e["fault"] == "gcs_streams":
-            assert e["restored_after_s"] is not None and e["restored_after_s"] <= 1.0, e
+            # kept (no gap over 1 s) or back within 1 s: the row's own check (simhost/faults/
+            # streams.py); a stream that never stopped has no "return" to time, and a gap at
+            # the very end of the watch (load 19) made restored_after_s None
+            restored = e["restored_after_s"]
+            assert e["max_gap_s"] <= 1.0 or (restored is not None and restored <= 1.0), e
     loss = events["setpoint_loss"]
     if name == "fc-px4":  # PX4 left OFFBOARD for Hold and the companion said so
         assert loss["left_offboard"] and loss["mode_after"] == "AUTO.LOITER"
