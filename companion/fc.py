@@ -214,10 +214,16 @@ class FlightController:
         if state != "idle":
             return Readiness(state, why, st)
         with self._lock:
-            why = self.altitude.readiness()
+            why = self.altitude.readiness() or self._home_missing(ap)
         if why is not None:
             return Readiness("waiting_vehicle", why, st)
         return Readiness("idle", None, st)
+
+    def _home_missing(self, ap: Autopilot) -> str | None:
+        """Why the ground is not known yet (PX4: HOME_POSITION.z; the caller holds the lock)."""
+        if ap.ground_from_home and not self.altitude.home_known:
+            return "no HOME_POSITION from the vehicle yet: the ground of its local frame is unknown"
+        return None
 
     def gate(self, down_m: float, target: tuple[float, ...] = ()) -> None:
         """Raise :class:`~companion.round_logic.RefusedTarget` unless a target at NED down
@@ -243,7 +249,9 @@ class FlightController:
         if st.mode in ap.stop_modes or st.mode in ap.target_modes:
             return False
         with self._lock:
-            if self.altitude.readiness() is not None:
+            # before HOME_POSITION the ground is unknown: a hold would be taken above PX4's EKF
+            # origin, 1.3 m below the ground (setpoints 8.714 m above home, measured at load 18)
+            if self.altitude.readiness() is not None or self._home_missing(ap) is not None:
                 return False
             hold = self.altitude.hold_altitude_m()
             if hold is not None:  # above the origin: the base class makes it down = -hold

@@ -73,7 +73,10 @@ def plot_trajectories(report: Mapping[str, Any], path: Path) -> None:
     if n <= MAX_LEGEND_DRONES:
         ax_xy.legend(fontsize=7, ncol=3)
     fig.suptitle(f"Live mission, {run_title(report)}: {n} drones, positions after each round")
-    fig.tight_layout()
+    # fixed margins, not tight_layout: its extra draw was a third of a mission's plotting CPU
+    # (1.6 -> 1.0 s for the two figures, measured), and every mission plots
+    top, bottom = (0.92, 0.07) if circle else (0.86, 0.12)
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=bottom, top=top, wspace=0.25, hspace=0.3)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -98,6 +101,7 @@ def plot_fitness(report: Mapping[str, Any], path: Path) -> None:
         ax2.semilogy(np.arange(len(history)), history, marker=".")
         ax2.set(xlabel="generation", ylabel="best fitness 1/Δd²", title="planner fitness")
         ax2.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
+    left = 0.07 if history else 0.13  # fixed margins (see plot_trajectories)
+    fig.subplots_adjust(left=left, right=0.98, bottom=0.12, top=0.92, wspace=0.25)
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -67,6 +67,7 @@ class AltitudeRule:
     altitude_m: float | None = field(default=None, init=False)  # the vehicle's, last reported
     vz_mps: float | None = field(default=None, init=False)
     ground_down_m: float = field(default=0.0, init=False)  # NED down of the ground (home)
+    home_known: bool = field(default=False, init=False)  # a HOME_POSITION was taken
     _still_since_s: float | None = field(default=None, init=False)
     _band: tuple[float, float] = field(default=(0.0, 0.0), init=False)
 
@@ -98,6 +99,7 @@ class AltitudeRule:
         d = float(down_m)
         if math.isfinite(d):
             self.ground_down_m = d
+            self.home_known = True
 
     def down_of(self, altitude_m: float) -> float:
         """NED down of ``altitude_m`` above the ground."""
