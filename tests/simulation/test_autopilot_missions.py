@@ -63,6 +63,7 @@ def _check_altitude(res: dict[str, Any]) -> None:
     assert target_altitudes(res["run"].out) == (10.0, 10.0)  # every tlog z is -10 (float32)
 
 
+@pytest.mark.exclusive  # PX4's offboard loss timed against COM_OF_LOSS_T (1.0 s, + 0.2 s)
 @pytest.mark.parametrize("name", ["fc-ardupilot", "fc-px4"])
 def test_boot_order_stream_requests_mode_change_and_setpoint_loss(
     name: str, tmp_path: Path

@@ -129,12 +129,13 @@ def test_triangle15_mission_equals_its_plan_with_held_receivers(tmp_path: Path) 
 @pytest.mark.slow
 def test_fifty_drones_converge(tmp_path: Path) -> None:
     # 50 vehicles, 50 companion processes on 2 cores: 35 s at load average 20 (docs/deploy.md).
-    # 20 rounds, not 30: the 50 idle companions alone take half a core, so the test's CPU is its
-    # length (90 s of CPU for 30 rounds at load 18); 19.7 m -> 7.5e-4 m planned, live = plan
+    # 30 rounds: the 20-round plan of this seed gives FY48 emitters 0, 1, 8, 49 in round 0, a
+    # geometry whose fix is 3e26 m off (refused by --max-offset-m, held as planned, but not
+    # "done" as this test asks of every receiver)
     spec = "circle:50:200"
-    rep = _mission(tmp_path, spec, "--start", "random:0.1:2", "--seed", "2", rounds=20)
-    _check_live_equals_plan(tmp_path, rep, spec, rounds=20)
-    assert rep["summary"]["final_max_error_m"] <= 1e-3
+    rep = _mission(tmp_path, spec, "--start", "random:0.1:2", "--seed", "2", rounds=30)
+    _check_live_equals_plan(tmp_path, rep, spec, rounds=30)
+    assert rep["summary"]["final_max_error_m"] <= 1e-5
     assert rep["rounds"][0]["max_error_m"] > 1.0  # it started well off
     pids = [e["pid"] for e in _events(tmp_path) if e["event"] == "companion_spawned"]
     assert len(pids) == 50 and not any(Path(f"/proc/{p}").exists() for p in pids)

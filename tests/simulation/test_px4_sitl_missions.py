@@ -11,8 +11,8 @@ ground; no PX4 process and no ``/tmp/px4-*`` file of the mission is left.
 The real build only (``$EMCON_PX4_DIR`` or ``../shared/px4/``; skipped, saying why, when
 absent). PX4 listens on every interface: as root the mission runs in a private network
 namespace (``--px4-netns``); elsewhere on the host's loopback, and the test says so. CPU: six
-PX4 instances (nice -10 as root: not starved by the suite beside them, so not exclusive) take
-about 60 % of one core together (docs/sitl.md, "Measured (PX4 SITL)"); the 15-round figures
+PX4 instances (the fleet's nice -10 as root, on top of the test's own) take about 60 % of one
+core together (docs/sitl.md, "Measured (PX4 SITL)"); the 15-round figures
 there come from ``benchmarks/px4_mission.py``.
 """
 
@@ -49,6 +49,10 @@ def _px4_in(folder: Path) -> list[str]:
     return out
 
 
+# real-time SIH physics, EKF2 and the OFFBOARD timeouts: at load 18 a takeoff stalled at 0.08 m
+# and setpoints went out before HOME_POSITION; as root the whole mission (PX4, companions,
+# simhost) runs at nice -10 beside the other tests, else alone (tests/conftest.py)
+@pytest.mark.exclusive
 @pytest.mark.timeout(480)
 def test_px4_faults_the_px4_way_are_passing_rows(tmp_path: Path) -> None:
     case = px4_combined_case(str(px4_dir()))
