@@ -177,6 +177,28 @@ def tlog_companion_setpoints(out: Path) -> list[tuple[float, int, tuple[float, f
     return rows
 
 
+def tlog_setpoint_heights_m(out: Path) -> list[tuple[float, int, float | None]]:
+    """Every companion setpoint of ``mission.tlog`` as ``(unix time, sysid, height above home)``:
+    home is the vehicle's latest HOME_POSITION.z in the log before the setpoint (None before
+    any). PX4 moves home on the way (at arming, with EKF2's height, again after a landing:
+    0.51 -> 0.01 m measured after an RTL), and the companion holds its altitude above the home
+    the vehicle reports, so that is the ground each setpoint is judged against."""
+    from protocol.mavlink import read_tlog
+
+    home: dict[int, float] = {}
+    rows: list[tuple[float, int, float | None]] = []
+    for rec in read_tlog(out / "mission.tlog"):
+        m = rec.msg
+        kind = m.get_type()
+        if kind == "HOME_POSITION" and m.get_srcComponent() != 191:
+            home[int(m.get_srcSystem())] = float(m.z)
+        elif kind == "SET_POSITION_TARGET_LOCAL_NED" and m.get_srcComponent() == 191:
+            sysid = int(m.get_srcSystem())
+            ground = home.get(sysid)
+            rows.append((rec.t_s, sysid, None if ground is None else ground - float(m.z)))
+    return rows
+
+
 def target_altitudes(out: Path) -> tuple[float, float] | None:
     """(lowest, highest) altitude (-z) of every companion setpoint in ``mission.tlog``."""
     zs = [xyz[2] for _, _, xyz in tlog_companion_setpoints(out)]

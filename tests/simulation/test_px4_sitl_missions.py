@@ -25,7 +25,7 @@ from pathlib import Path
 import pytest
 
 from protocol.ids import sysid_of
-from simhost.evidence import Case, tlog_companion_setpoints
+from simhost.evidence import Case, tlog_setpoint_heights_m
 from simhost.px4sitl.netns import unavailable as netns_unavailable
 from simhost.reliability import px4_combined_case, run_case
 from tests.support.px4 import assert_none_left, px4_dir
@@ -76,10 +76,10 @@ def test_px4_faults_the_px4_way_are_passing_rows(tmp_path: Path) -> None:
     assert rep["config"]["vehicles"] == "px4-sitl"
     assert rep["summary"]["rounds_completed"] == 5, run.stderr[-2000:]
     # every setpoint the companions sent (tlog, through the relays) at the mission altitude above
-    # their vehicle's home (HOME_POSITION.z - 10 m)
-    home = {sysid_of(int(k)): r["home_down_m"] for k, r in rep["sitl"].items()}
-    alts = {round(home[s] - xyz[2], 3) for _, s, xyz in tlog_companion_setpoints(run.out)}
-    assert alts == {10.0}, alts
+    # their vehicle's home as it had last reported it (HOME_POSITION.z - 10 m)
+    heights = tlog_setpoint_heights_m(run.out)
+    assert len(heights) > 1000 and {s for _, s, _ in heights} == {sysid_of(k) for k in range(6)}
+    assert {None if h is None else round(h, 3) for _, _, h in heights} == {10.0}
     for r in rep["sitl"].values():
         assert r["modes"][:4] == ["AUTO.LOITER", "AUTO.TAKEOFF", "AUTO.LOITER", "OFFBOARD"]
 
