@@ -15,7 +15,8 @@ correct and balanced:
 * **Exclusive tests**: ``@pytest.mark.exclusive`` is for tests that measure timing against a
   documented budget (silent missions at their minimum slot). As root the test runs at nice -10
   (its mission and companions inherit it) beside the others, which keeps the machine's CPU for
-  it when it needs it, the way a drone's companion has a processor of its own. Otherwise it
+  it when it needs it, the way a drone's companion has a processor of its own, and never beside
+  another exclusive test (a lock of their own). Otherwise it
   runs alone: no other test of the suite runs on another worker meanwhile (a shared/exclusive
   ``flock`` taken around each test's set-up, call and teardown), which cost the run 87 s of
   tests alone plus the wait for the other workers to drain before each (measured: about one
@@ -117,8 +118,15 @@ def _suite_lock(item: pytest.Item) -> Iterator[None]:
     base = Path(item.config._tmp_path_factory.getbasetemp()).parent  # type: ignore[attr-defined]
     exclusive = item.get_closest_marker("exclusive") is not None
     if exclusive and os.geteuid() == 0:
-        with _priority(PRIORITY_NICE):
-            yield
+        # one timing test at a time (two at nice -10 starved each other: a silent probe mission
+        # left its plan by 6.35 m beside the PX4 fleet), each ahead of the other tests
+        with open(base / "suite.timing", "a+b") as timing:
+            fcntl.flock(timing, fcntl.LOCK_EX)
+            try:
+                with _priority(PRIORITY_NICE):
+                    yield
+            finally:
+                fcntl.flock(timing, fcntl.LOCK_UN)
         return
     with open(base / "suite.gate", "a+b") as gate, open(base / "suite.lock", "a+b") as lock:
         fcntl.flock(gate, fcntl.LOCK_EX)

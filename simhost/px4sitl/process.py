@@ -324,7 +324,10 @@ class Px4Spec:
     def command(self) -> list[str]:
         cmd = [str(self.px4_dir / "bin" / "px4"), "-i", str(self.instance)]
         cmd += ["-d", str(self.px4_dir / "etc")]
-        return ["nice", "-n", str(self.nice), *cmd] if self.nice else cmd
+        # nice -n adds to the caller's own: the instances get ``nice`` itself (a caller at -10
+        # must not put them at -20, ahead of its own companions)
+        inc = self.nice - os.getpriority(os.PRIO_PROCESS, 0)
+        return ["nice", "-n", str(inc), *cmd] if inc else cmd
 
     def env(self) -> dict[str, str]:
         env = dict(os.environ)

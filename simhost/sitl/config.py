@@ -27,7 +27,7 @@ SITL_PROBE_TIMEOUT_S = 20.0
 SITL_PROBE_S = 12.0
 #: a SITL probe mission's ADNS search unless given (``--grid-w --grid-h --n-inter --step0-m``):
 #: the paper's 5 x 5 grid and 10 refinements are up to 250 probes a round, 40 min of flying on
-#: real ArduCopter; this one is at most 27 (docs/sitl.md, "Probe mode on SITL")
+#: real ArduCopter; this one is at most 27 (docs/sitl.md, table of differences, "probe count")
 SITL_PROBE_SEARCH = SearchParams(w=2, h=2, n_inter=3)
 
 

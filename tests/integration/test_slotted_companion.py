@@ -187,6 +187,7 @@ def _no_radio(tap: RadioTap, allowed: dict[str, int] | None = None) -> dict[str,
     return s
 
 
+@pytest.mark.exclusive  # slots against the companion's own budget (held_late at load 18)
 @pytest.mark.parametrize("explore", ["predict", "probe"])
 def test_silent_companion_runs_the_file_mission_on_its_own_clock(
     vehicle, zenoh_router_session, companion_process, tmp_path: Path, explore: str
