@@ -220,6 +220,7 @@ def _config(args: argparse.Namespace, formation: Formation, start: str) -> Missi
     if sitl is not None and args.autopilot != "ardupilot":
         raise ValueError("--vehicles sitl flies ArduCopter: --autopilot must be ardupilot")
     sitl = sitl or px4_config.from_args(args)  # a missing PX4 folder: exit 2, named
+    search = _search(args)  # a bad value: a ValueError naming the option
     return MissionConfig(
         network=NetworkConfig(
             run=args.run,
@@ -257,7 +258,7 @@ def _config(args: argparse.Namespace, formation: Formation, start: str) -> Missi
             sitl=sitl,
         ),
         conductor=ConductorConfig(
-            round_timeout_s=_round_timeout_s(args), resend_after_s=args.resend_after_s
+            round_timeout_s=_round_timeout_s(args, search), resend_after_s=args.resend_after_s
         ),
         timing=TimingConfig(mode=args.timing, slot_s=args.slot_s, guard_s=args.guard_s),
         faults=FaultsConfig(faults=faults.from_args(args), seed=args.seed),
@@ -270,7 +271,7 @@ def _config(args: argparse.Namespace, formation: Formation, start: str) -> Missi
             generations=args.generations,
             population=args.population,
             seed=args.seed,
-            search=_search(args),
+            search=search,
         ),
         formation=formation,
         out_dir=args.out,
@@ -345,17 +346,17 @@ def _search(args: argparse.Namespace) -> tuple[tuple[str, float], ...]:
         SearchParams(**given)
     except InvalidSearchParams as exc:
         flag = next(a for a, f in _SEARCH_OPTIONS if f == exc.field).replace("_", "-")
-        raise ValueError(f"--{flag} {exc.value!r}: {str(exc).split(': ', 1)[1]}") from None
+        raise ValueError(f"--{flag} {exc.value!r}: {exc.why}") from None
     return tuple(sorted(given.items()))
 
 
-def _round_timeout_s(args: argparse.Namespace) -> float:
+def _round_timeout_s(args: argparse.Namespace, search: tuple[tuple[str, float], ...]) -> float:
     if args.round_timeout_s is not None:
         return float(args.round_timeout_s)
     if getattr(args, "vehicles", "sim") == "sitl":  # flights and settling on real ArduCopter
         base_s = sitl_config.SITL_ROUND_TIMEOUT_S
         if args.explore == "probe":  # each probe a hop and its settling
-            s = SearchParams(**dict(_search(args)))
+            s = SearchParams(**dict(search))
             base_s += s.n_inter * (s.w + 1) * (s.h + 1) * sitl_config.SITL_PROBE_S
         return base_s / max(1.0, args.sitl_speedup) + 10.0
     if getattr(args, "vehicles", "sim") == px4_config.KIND:

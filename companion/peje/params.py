@@ -12,6 +12,7 @@ class InvalidSearchParams(ValueError):
     def __init__(self, field: str, value: object, why: str) -> None:
         self.field = field
         self.value = value
+        self.why = why
         super().__init__(f"SearchParams.{field}={value!r}: {why}")
 
 

@@ -106,3 +106,14 @@ def test_the_floor_refuses_low_altitudes_from_every_source() -> None:
     for bad in (-2.9, -0.0, math.nan):
         with pytest.raises(AltitudeRefused):
             rule.gate(bad)
+
+
+def test_home_is_known_only_after_a_finite_home_position() -> None:
+    """PX4's ground is HOME_POSITION.z: until one arrives the rule says so (the companion sends
+    no setpoint then), and a non-finite z is not taken."""
+    rule = AltitudeRule(configured_m=10.0)
+    assert not rule.home_known and rule.ground_down_m == 0.0
+    rule.on_home(math.nan)
+    assert not rule.home_known and rule.ground_down_m == 0.0
+    rule.on_home(-1.286)  # EKF2's origin 1.286 m below the ground
+    assert rule.home_known and rule.down_of(10.0) == pytest.approx(-11.286)
