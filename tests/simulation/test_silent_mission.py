@@ -153,6 +153,7 @@ def test_below_the_minimum_rounds_are_held_never_half_moved(
     assert details and all(details)  # each hold names what did not fit
 
 
+@pytest.mark.exclusive  # slots on the companions' clocks: at load 18 the late starter took two
 def test_timing_faults_late_start_stall_and_short_slot(tmp_path: Path) -> None:
     run = _run(
         tmp_path,
