@@ -80,7 +80,10 @@ def test_ten_sitl_fly_the_circle_while_mavproxy_fetches_parameters(
     assert rep["summary"]["altitude_ok"] is True
     for k, rec in rep["sitl"].items():
         assert rec["target_altitudes_m"] == [10.0], (k, rec)  # every setpoint at 10 m
-        assert rec["start_to_ready_s"] < 60.0
+        # ready before the boot deadline; how fast is the benchmark's figure (52.5-53.0 s at
+        # speedup 1, benchmarks/sitl_mission.py), not a timed test's: at speedup 3 beside the
+        # suite (load 18) the lock-stepped SITL took 65 s
+        assert 0.0 < rec["start_to_ready_s"] < 150.0
     assert rep["sitl_summary"]["max_ekf_vs_truth_m"] < 0.2
     # the companion's link is its own SERIAL1, not the conductor's SERIAL0
     cmd = json.loads((tmp_path / "m" / "events.jsonl").read_text().splitlines()[0])
