@@ -20,7 +20,9 @@ correct and balanced:
   runs alone: no other test of the suite runs on another worker meanwhile (a shared/exclusive
   ``flock`` taken around each test's set-up, call and teardown), which cost the run 87 s of
   tests alone plus the wait for the other workers to drain before each (measured: about one
-  core idle for the last four minutes). Without xdist it does nothing.
+  core idle for the last four minutes). ``exclusive(alone=True)`` runs alone even as root (a
+  probe slot just below the minimum erred at nice -10 beside the rest). Without xdist it does
+  nothing.
 """
 
 from __future__ import annotations
@@ -116,8 +118,10 @@ def _suite_lock(item: pytest.Item) -> Iterator[None]:
         yield
         return
     base = Path(item.config._tmp_path_factory.getbasetemp()).parent  # type: ignore[attr-defined]
-    exclusive = item.get_closest_marker("exclusive") is not None
-    if exclusive and os.geteuid() == 0:
+    marker = item.get_closest_marker("exclusive")
+    exclusive = marker is not None
+    alone = exclusive and bool(marker.kwargs.get("alone", False))
+    if exclusive and os.geteuid() == 0 and not alone:
         # one timing test at a time (two at nice -10 starved each other: a silent probe mission
         # left its plan by 6.35 m beside the PX4 fleet), each ahead of the other tests
         with open(base / "suite.timing", "a+b") as timing:

@@ -117,7 +117,9 @@ def test_predict_with_kinematic_dynamics(tmp_path: Path) -> None:
     assert max(settles) > 1.0  # the vehicles really flew: seeing them settled took seconds
 
 
-@pytest.mark.exclusive  # a slot just below the minimum: at load 20 a probe erred (held_error)
+# a slot just below the minimum: at load 20 a probe erred (held_error), and again at nice -10
+# beside the other tests: alone
+@pytest.mark.exclusive(alone=True)
 @pytest.mark.parametrize(
     "args",
     [
