@@ -8,6 +8,7 @@ would have listened in, and ``report.faults.never_back`` names it.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -15,6 +16,13 @@ from typing import TYPE_CHECKING, Any, ClassVar
 from simhost.evidence import FLOAT32_M, at_most_one_action, receiver_in
 from simhost.faults.base import Evidence, Fault, FaultContext, FaultSpecError, RowKind
 from simhost.faults.spec import check_drone_round, parse_at
+
+PX4_HOLD_M = 2.0
+"""How far PX4's Hold may let its own estimate (EKF, horizontal) be from where it was when the
+companion died, at the end of each later round. Measured: 0.64 m at the end of the round of the
+kill (Hold's entry, a second after the last setpoint), 0.04 m a round later; the truth meanwhile
+wanders by the estimate's GPS-grade error (+-0.5-0.9 m). What the bound rules out is a vehicle
+that flies off (a return home: tens of metres); the row's altitude check rules out landing."""
 
 if TYPE_CHECKING:
     from simhost.evidence import CaseRun
@@ -79,10 +87,16 @@ class KillCompanion(Fault):
             self._killed_at = t0
         else:
             ctx.never_back.add(self.uav)
+            rec["position_ned"] = _finite_ned(ctx.fleet.vehicles[self.uav].position_ned)
         ctx.record("kill_companion", **rec)
 
     def after_round(self, r: int, ctx: FaultContext) -> None:
-        """After the kill round: wait until the restarted companion is back for the next."""
+        """After the kill round: wait until the restarted companion is back for the next. After
+        every round from a kill for good on: where the orphaned vehicle thinks it is
+        (``position_ned``: the EKF's on SITL, what its autopilot holds)."""
+        if not self.restart and r >= self.round:
+            ned = _finite_ned(ctx.fleet.vehicles[self.uav].position_ned)
+            ctx.record("orphan_position", uav=self.uav, round=r, position_ned=ned)
         if r != self.round or self._killed_at is None or r + 1 >= ctx.n_rounds:
             return
         k, t0, self._killed_at = self.uav, self._killed_at, None
@@ -123,6 +137,7 @@ class KillCompanion(Fault):
         checks["killed"] = bool(kills)
         checks["the report names the absent companion"] = absent == gone and bool(gone)
         vehicles = (rep.get("config") or {}).get("vehicles")
+        moved = ""
         if vehicles == "px4-sitl":
             # real PX4: the dead companion's setpoints stop, so PX4's own offboard-loss failsafe
             # (COM_OF_LOSS_T, then COM_OBL_RC_ACT, which the fleet sets to 5, Hold) takes the
@@ -133,11 +148,18 @@ class KillCompanion(Fault):
             checks[
                 "PX4's offboard-loss failsafe took the orphaned vehicle (OFFBOARD, then Hold)"
             ] = all("AUTO.LOITER" in m[4:] or "POSCTL" in m[4:] for m in modes.values())
+            # PX4 holds its own estimate: the EKF position against where the EKF was at the kill
+            # (PX4_HOLD_M). The truth moves by the estimate's error besides, which nothing on
+            # board sees: reported, not bounded (two instants of it were 1.02 m, and once in CI
+            # more than 1.5 m, apart)
+            held = _orphan_ekf_moved_m(run, kills)
+            checks[f"it holds where it was (EKF within {PX4_HOLD_M:g} m of it at the kill)"] = (
+                bool(held) and max(held) <= PX4_HOLD_M
+            )
             drift = _orphan_drift_m(rep, kills)
-            # two instants of a +-0.5-0.9 m GPS-grade wander (measured) may be 1.5 m apart; the
-            # altitude tells a hold from PX4's default action (descend and land)
-            checks["it holds where it was (truth within 1.5 m of the round before the kill)"] = (
-                max(drift, default=0.0) <= 1.5
+            moved = (
+                f"; orphaned vehicle moved at most {max(held, default=math.nan):.2f} m (EKF), "
+                f"{max(drift, default=math.nan):.2f} m (truth, from the round before the kill)"
             )
             alt, tol = rep.get("config", {}).get("altitude_m"), rep.get("altitude_tolerance_m", 0.6)
             low = [
@@ -167,7 +189,29 @@ class KillCompanion(Fault):
             f"{rep['summary']['companions_absent']}"
             for e in kills
         )
-        return Evidence(happened, len(kills), 0)
+        return Evidence(happened + moved, len(kills), 0)
+
+
+def _finite_ned(ned: Any) -> list[float] | None:
+    """``position_ned`` as a list, None while unknown (NaN before the first estimate)."""
+    import numpy as np
+
+    a = np.asarray(ned, dtype=float)
+    return a.tolist() if a.shape == (3,) and np.isfinite(a).all() else None
+
+
+def _orphan_ekf_moved_m(run: CaseRun, kills: list[dict[str, Any]]) -> list[float]:
+    """How far each killed companion's vehicle's own position (``orphan_position`` records:
+    the EKF's on SITL) is, horizontally, after each round from the kill on, from where it was at
+    the kill; empty when either was unknown."""
+    import numpy as np
+
+    at_kill = {e["uav"]: e.get("position_ned") for e in kills}
+    return [
+        float(np.hypot(*(np.asarray(o["position_ned"][:2]) - np.asarray(at_kill[o["uav"]][:2]))))
+        for o in run.fault_events("orphan_position")
+        if at_kill.get(o["uav"]) is not None and o["position_ned"] is not None
+    ]
 
 
 def _orphan_drift_m(rep: dict[str, Any], kills: list[dict[str, Any]]) -> list[float]:
