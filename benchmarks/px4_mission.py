@@ -28,46 +28,18 @@ import tempfile
 import time
 from pathlib import Path
 
+from proc_tree import descendants, sample
+
 ROOT = Path(__file__).resolve().parents[1]
-TICK = os.sysconf("SC_CLK_TCK")
-PAGE = os.sysconf("SC_PAGE_SIZE")
 GROUPS = ("px4", "companion", "simhost")
 DEFAULTS = ("--formation", "circle:6:60", "--start", "random:0.1:1", "--explore", "predict")
 
 
-def _children(pid: int) -> list[int]:
-    out, todo = [], [pid]
-    while todo:
-        p = todo.pop()
-        try:
-            kids = Path(f"/proc/{p}/task/{p}/children").read_text().split()
-        except OSError:
-            continue
-        for c in map(int, kids):
-            out.append(c)
-            todo.append(c)
-    return out
-
-
-def _sample(pid: int) -> tuple[float, int, str] | None:
-    """(cpu seconds, rss bytes, group) of one process, or None when it is gone."""
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-        statm = Path(f"/proc/{pid}/statm").read_text().split()
-        cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
-    except OSError:
-        return None
-    fields = stat.rsplit(")", 1)[1].split()
-    cpu = (int(fields[11]) + int(fields[12])) / TICK
-    rss = int(statm[1]) * PAGE
-    exe = os.path.basename(cmd[0].decode(errors="replace"))
+def _group(exe: str, cmd: list[bytes]) -> str:
     if exe == "px4":
-        group = "px4"
-    elif b"companion.cli" in cmd:
-        group = "companion"
-    else:
-        group = "other"  # nice (before it execs px4), the router, ...
-    return cpu, rss, group
+        return "px4"
+    # "other": nice (before it execs px4), the router, ...
+    return "companion" if b"companion.cli" in cmd else "other"
 
 
 def _uptime() -> str:
@@ -190,8 +162,8 @@ def main(argv: list[str] | None = None) -> int:
         tot = dict.fromkeys(GROUPS, 0.0)
         rss = dict.fromkeys(GROUPS, 0)
         n = dict.fromkeys(GROUPS, 0)
-        for pid in [proc.pid, *_children(proc.pid)]:
-            s = _sample(pid)
+        for pid in [proc.pid, *descendants(proc.pid)]:
+            s = sample(pid, _group)
             if s is None:
                 continue
             cpu, r, group = s

@@ -22,44 +22,15 @@ import tempfile
 import time
 from pathlib import Path
 
+from proc_tree import descendants, sample
+
 ROOT = Path(__file__).resolve().parents[1]
-TICK = os.sysconf("SC_CLK_TCK")
-PAGE = os.sysconf("SC_PAGE_SIZE")
 
 
-def _children(pid: int) -> list[int]:
-    out, todo = [], [pid]
-    while todo:
-        p = todo.pop()
-        try:
-            kids = Path(f"/proc/{p}/task/{p}/children").read_text().split()
-        except OSError:
-            continue
-        for c in map(int, kids):
-            out.append(c)
-            todo.append(c)
-    return out
-
-
-def _sample(pid: int) -> tuple[float, int, str] | None:
-    """(cpu seconds, rss bytes, group) of one process, or None when it is gone."""
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-        statm = Path(f"/proc/{pid}/statm").read_text().split()
-        cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
-    except OSError:
-        return None
-    fields = stat.rsplit(")", 1)[1].split()
-    cpu = (int(fields[11]) + int(fields[12])) / TICK
-    rss = int(statm[1]) * PAGE
-    exe = os.path.basename(cmd[0].decode(errors="replace"))
-    if exe == "arducopter" or "arducopter" in exe:
-        group = "arducopter"
-    elif b"companion.cli" in cmd:
-        group = "companion"
-    else:
-        group = "other"
-    return cpu, rss, group
+def _group(exe: str, cmd: list[bytes]) -> str:
+    if "arducopter" in exe:
+        return "arducopter"
+    return "companion" if b"companion.cli" in cmd else "other"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -103,8 +74,8 @@ def main(argv: list[str] | None = None) -> int:
         tot = {"arducopter": 0.0, "companion": 0.0, "simhost": 0.0}
         rss = {"arducopter": 0, "companion": 0, "simhost": 0}
         n = {"arducopter": 0, "companion": 0}
-        for pid in [proc.pid, *_children(proc.pid)]:
-            s = _sample(pid)
+        for pid in [proc.pid, *descendants(proc.pid)]:
+            s = sample(pid, _group)
             if s is None:
                 continue
             cpu, r, group = s

@@ -12,12 +12,14 @@ from __future__ import annotations
 import json
 import math
 from collections import Counter
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from protocol.formation_spec import parse_formation
 from protocol.geometry import PAPER_FORMATION, Formation
+from protocol.ids import COMPANION_COMPID
 
 FLOAT32_M = 1e-5  # float32 resolution of positions near 100 m is about 7.6e-6 m
 #: how far a real PX4 SITL (SIH) vehicle's EKF position may move across a fault and still be
@@ -143,20 +145,28 @@ def crashes(run: CaseRun) -> list[str]:
     return found
 
 
-def tlog_distinct_targets(out: Path) -> dict[int, int]:
-    """Distinct usable SET_POSITION_TARGET_LOCAL_NED values sent as a companion (compid 191,
-    local NED, position-only mask, finite and in range) per sysid."""
+def _companion_setpoints(out: Path) -> Iterator[tuple[float, Any, float | None]]:
+    """``(unix time, message, home z)`` of every SET_POSITION_TARGET_LOCAL_NED a companion
+    (:data:`~protocol.ids.COMPANION_COMPID`) sent, in ``mission.tlog``; home z is the sending
+    vehicle's latest HOME_POSITION.z before it (None before any)."""
     from protocol.mavlink import read_tlog
 
-    seen: dict[int, set[tuple[float, float, float]]] = {}
+    home: dict[int, float] = {}
     for rec in read_tlog(out / "mission.tlog"):
         m = rec.msg
-        if (
-            m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"
-            and m.get_srcComponent() == 191
-            and m.coordinate_frame == 1
-            and m.type_mask == 0x0DF8
-        ):
+        kind, companion = m.get_type(), m.get_srcComponent() == COMPANION_COMPID
+        if kind == "HOME_POSITION" and not companion:
+            home[int(m.get_srcSystem())] = float(m.z)
+        elif kind == "SET_POSITION_TARGET_LOCAL_NED" and companion:
+            yield rec.t_s, m, home.get(int(m.get_srcSystem()))
+
+
+def tlog_distinct_targets(out: Path) -> dict[int, int]:
+    """Distinct usable SET_POSITION_TARGET_LOCAL_NED values sent as a companion (local NED,
+    position-only mask, finite and in range) per sysid."""
+    seen: dict[int, set[tuple[float, float, float]]] = {}
+    for _, m, _ in _companion_setpoints(out):
+        if m.coordinate_frame == 1 and m.type_mask == 0x0DF8:
             xyz = (float(m.x), float(m.y), float(m.z))
             # usable targets only: an attacker's rejected NaN / huge ones are not actions
             if all(math.isfinite(v) and abs(v) <= 1e4 for v in xyz) and xyz[2] <= 0:
@@ -165,16 +175,12 @@ def tlog_distinct_targets(out: Path) -> dict[int, int]:
 
 
 def tlog_companion_setpoints(out: Path) -> list[tuple[float, int, tuple[float, float, float]]]:
-    """Every SET_POSITION_TARGET_LOCAL_NED a companion (compid 191) sent, as ``(unix time,
-    sysid, (x, y, z))`` from ``mission.tlog``."""
-    from protocol.mavlink import read_tlog
-
-    rows = []
-    for rec in read_tlog(out / "mission.tlog"):
-        m = rec.msg
-        if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and m.get_srcComponent() == 191:
-            rows.append((rec.t_s, int(m.get_srcSystem()), (float(m.x), float(m.y), float(m.z))))
-    return rows
+    """Every SET_POSITION_TARGET_LOCAL_NED a companion sent, as ``(unix time, sysid, (x, y,
+    z))`` from ``mission.tlog``."""
+    return [
+        (t, int(m.get_srcSystem()), (float(m.x), float(m.y), float(m.z)))
+        for t, m, _ in _companion_setpoints(out)
+    ]
 
 
 def tlog_setpoint_heights_m(out: Path) -> list[tuple[float, int, float | None]]:
@@ -183,20 +189,10 @@ def tlog_setpoint_heights_m(out: Path) -> list[tuple[float, int, float | None]]:
     any). PX4 moves home on the way (at arming, with EKF2's height, again after a landing:
     0.51 -> 0.01 m measured after an RTL), and the companion holds its altitude above the home
     the vehicle reports, so that is the ground each setpoint is judged against."""
-    from protocol.mavlink import read_tlog
-
-    home: dict[int, float] = {}
-    rows: list[tuple[float, int, float | None]] = []
-    for rec in read_tlog(out / "mission.tlog"):
-        m = rec.msg
-        kind = m.get_type()
-        if kind == "HOME_POSITION" and m.get_srcComponent() != 191:
-            home[int(m.get_srcSystem())] = float(m.z)
-        elif kind == "SET_POSITION_TARGET_LOCAL_NED" and m.get_srcComponent() == 191:
-            sysid = int(m.get_srcSystem())
-            ground = home.get(sysid)
-            rows.append((rec.t_s, sysid, None if ground is None else ground - float(m.z)))
-    return rows
+    return [
+        (t, int(m.get_srcSystem()), None if ground is None else ground - float(m.z))
+        for t, m, ground in _companion_setpoints(out)
+    ]
 
 
 def target_altitudes(out: Path) -> tuple[float, float] | None:

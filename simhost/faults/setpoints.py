@@ -116,6 +116,7 @@ class SetpointLoss(Fault):
             resumed, resumed_s, _, _ = wait_companion(
                 ctx, self.uav, companion_ready, ctx.ready_timeout_s
             )
+        after = v.position_ned.copy()
         ctx.record(
             "setpoint_loss",
             uav=self.uav,
@@ -138,7 +139,8 @@ class SetpointLoss(Fault):
             reengaged_after_s=back_s,
             companion_resumed=resumed,
             companion_resumed_after_s=resumed_s,
-            moved_m=moved_m(before, v.position_ned),
+            moved_m=moved_m(before, after),
+            moved_ned_m=[round(float(a) - float(b), 3) for a, b in zip(after, before, strict=True)],
         )
 
     @classmethod

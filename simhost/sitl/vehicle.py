@@ -241,6 +241,13 @@ class SitlVehicle:
             return self._ekf_ned
 
     @property
+    def position_ned(self) -> np.ndarray:
+        """The EKF's local NED (NaN before the first LOCAL_POSITION_NED): what the faults compare
+        before and after (the built-in vehicles' and the PX4 vehicle's name)."""
+        ned = self.ekf_local_ned
+        return np.full(3, np.nan) if ned is None else np.array(ned, dtype=float)
+
+    @property
     def ekf_xy(self) -> np.ndarray:
         """The EKF's position in the formation frame (its origin is the vehicle's home)."""
         ned = self.ekf_local_ned
