@@ -22,10 +22,12 @@ from protocol.geometry import PAPER_FORMATION, Formation
 from protocol.ids import COMPANION_COMPID
 
 FLOAT32_M = 1e-5  # float32 resolution of positions near 100 m is about 7.6e-6 m
-#: how far a real PX4 SITL (SIH) vehicle's EKF position may move across a fault and still be
-#: "no jump": its hover wanders up to 0.86 m from its mean (docs/sitl.md, measured), so two
-#: instants of the same hold may be 1.5 m apart (a 4 s cut in Hold moved 0.60 and 1.008 m)
-PX4_NO_JUMP_M = 1.5
+#: how far a real PX4 SITL (SIH) vehicle's own position (EKF) may move across a fault and still be
+#: "no jump": Hold and the hand-overs hold the estimate loosely. Measured (largest coordinate,
+#: docs/sitl.md): a 4 s setpoint cut 0.25-0.85 m on an idle machine (six runs) and 1.008 and 1.557
+#: m under the suite's load; a ground station's HOLD 0.20-0.58 m, MAVSDK's hand-over 0.21-0.56 m,
+#: a dead companion's Hold 0.04-0.84 m. A jump (a stale or zeroed target) is tens of metres
+PX4_NO_JUMP_M = 2.5
 
 
 def real_autopilot(rep: dict[str, Any]) -> str | None:

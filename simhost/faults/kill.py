@@ -13,16 +13,9 @@ import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
-from simhost.evidence import FLOAT32_M, at_most_one_action, receiver_in
+from simhost.evidence import FLOAT32_M, PX4_NO_JUMP_M, at_most_one_action, receiver_in
 from simhost.faults.base import Evidence, Fault, FaultContext, FaultSpecError, RowKind
 from simhost.faults.spec import check_drone_round, parse_at
-
-PX4_HOLD_M = 2.0
-"""How far PX4's Hold may let its own estimate (EKF, horizontal) be from where it was when the
-companion died, at the end of each later round. Measured: 0.64 m at the end of the round of the
-kill (Hold's entry, a second after the last setpoint), 0.04 m a round later; the truth meanwhile
-wanders by the estimate's GPS-grade error (+-0.5-0.9 m). What the bound rules out is a vehicle
-that flies off (a return home: tens of metres); the row's altitude check rules out landing."""
 
 if TYPE_CHECKING:
     from simhost.evidence import CaseRun
@@ -149,12 +142,13 @@ class KillCompanion(Fault):
                 "PX4's offboard-loss failsafe took the orphaned vehicle (OFFBOARD, then Hold)"
             ] = all("AUTO.LOITER" in m[4:] or "POSCTL" in m[4:] for m in modes.values())
             # PX4 holds its own estimate: the EKF position against where the EKF was at the kill
-            # (PX4_HOLD_M). The truth moves by the estimate's error besides, which nothing on
-            # board sees: reported, not bounded (two instants of it were 1.02 m, and once in CI
-            # more than 1.5 m, apart)
+            # (the other PX4 rows' no-jump bound). The truth moves by the estimate's error
+            # besides, which nothing on board sees: reported, not bounded (two instants of it were
+            # 1.02 m, and once in CI more than 1.5 m, apart). A return home would be tens of
+            # metres; the altitude check rules out landing
             held = _orphan_ekf_moved_m(run, kills)
-            checks[f"it holds where it was (EKF within {PX4_HOLD_M:g} m of it at the kill)"] = (
-                bool(held) and max(held) <= PX4_HOLD_M
+            checks[f"it holds where it was (EKF within {PX4_NO_JUMP_M:g} m of it at the kill)"] = (
+                bool(held) and max(held) <= PX4_NO_JUMP_M
             )
             drift = _orphan_drift_m(rep, kills)
             moved = (

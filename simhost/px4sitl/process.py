@@ -32,19 +32,15 @@ Ended by its own pid (SIGTERM: PX4 exits cleanly; SIGKILL after 5 s), never by n
 from __future__ import annotations
 
 import contextlib
-import errno
 import fcntl
 import os
 import random
 import re
-import signal
 import socket
-import subprocess
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO
 
-from simhost.sitl.process import _die_with_parent
+from simhost.console_process import ConsoleProcess
 
 ENV_PX4_DIR = "EMCON_PX4_DIR"
 #: instance numbers this project uses: 11..39 keep 14540 + N clear of 14550 (QGroundControl's)
@@ -342,73 +338,23 @@ class Px4Spec:
         return env
 
 
-class Px4Process:
+class Px4Process(ConsoleProcess):
     """One running instance (module docstring)."""
 
     def __init__(self, spec: Px4Spec) -> None:
+        super().__init__(spec.workdir)
         self.spec = spec
-        self.proc: subprocess.Popen[bytes] | None = None
-        self._console: IO[bytes] | None = None
 
-    @property
-    def console_path(self) -> Path:
-        return self.spec.workdir / "console.log"
-
-    @property
-    def pid(self) -> int | None:
-        return None if self.proc is None else self.proc.pid
-
-    def start(self) -> None:
-        wd = self.spec.workdir
-        (wd / "rc").mkdir(parents=True, exist_ok=True)
-        rc = wd / "rc" / "px4-rc.mavlink"
-        rc.write_text(mavlink_rc(self.spec.ports, self.spec.sysid))
-        (wd / "rc" / "px4-rc.params").write_text(params_rc(self.spec.sysid, dict(self.spec.params)))
-        make_module_links(self.spec.px4_dir, wd / "rc")
-        self._console = open(self.console_path, "wb")  # noqa: SIM115 (closed in stop)
-        self.proc = subprocess.Popen(
-            self.spec.command(),
-            cwd=wd,
-            env=self.spec.env(),
-            stdin=subprocess.DEVNULL,
-            stdout=self._console,
-            stderr=subprocess.STDOUT,
-            start_new_session=True,  # no terminal signals from the mission's shell
-            preexec_fn=_die_with_parent,  # SIGTERM when the mission dies (PR_SET_PDEATHSIG)
-        )
-
-    def running(self) -> bool:
-        return self.proc is not None and self.proc.poll() is None
-
-    def returncode(self) -> int | None:
-        return None if self.proc is None else self.proc.poll()
-
-    def terminate(self) -> None:
-        if self.running() and self.proc is not None:
-            with contextlib.suppress(ProcessLookupError):
-                self.proc.send_signal(signal.SIGTERM)
+    def start(self) -> int:
+        rc = self.workdir / "rc"
+        rc.mkdir(parents=True, exist_ok=True)
+        (rc / "px4-rc.mavlink").write_text(mavlink_rc(self.spec.ports, self.spec.sysid))
+        (rc / "px4-rc.params").write_text(params_rc(self.spec.sysid, dict(self.spec.params)))
+        make_module_links(self.spec.px4_dir, rc)
+        return self.spawn(self.spec.command(), env=self.spec.env(), new_session=True)
 
     def stop(self, timeout_s: float = 5.0) -> None:
-        """SIGTERM by pid, SIGKILL after ``timeout_s``; then the instance's /tmp files."""
-        p = self.proc
-        if p is not None and p.poll() is None:
-            with contextlib.suppress(ProcessLookupError):
-                p.send_signal(signal.SIGTERM)
-            try:
-                p.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                with contextlib.suppress(ProcessLookupError):
-                    p.kill()
-                with contextlib.suppress(subprocess.TimeoutExpired):
-                    p.wait(3.0)
-        if self._console is not None:
-            self._console.close()
-            self._console = None
+        """SIGTERM by pid (PX4 exits cleanly), SIGKILL after ``timeout_s``; then the instance's
+        /tmp files."""
+        super().stop(timeout_s)
         release_instance(self.spec.instance)
-
-    def console_tail(self, lines: int = 15) -> str:
-        try:
-            text = self.console_path.read_text(errors="replace")
-        except OSError as exc:
-            return f"(no console: {exc.strerror or errno.errorcode.get(exc.errno or 0, '')})"
-        return "\n".join(text.splitlines()[-lines:])

@@ -373,9 +373,7 @@ class SitlFleet:
             with contextlib.suppress(Exception):
                 link.close()
         for p in self.processes:  # SIGTERM all first: they exit in parallel
-            if p.running() and p.proc is not None:
-                with contextlib.suppress(ProcessLookupError):
-                    p.proc.terminate()
+            p.terminate()
         for p in self.processes:
             p.stop()
 

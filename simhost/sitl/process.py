@@ -10,13 +10,12 @@ off ``5501 + 10 K``. It is ended by its own pid (SIGTERM, then SIGKILL), never b
 
 from __future__ import annotations
 
-import contextlib
 import os
 import signal
-import subprocess
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO
+
+from simhost.console_process import ConsoleProcess
 
 ENV_BINARY = "EMCON_SITL_BINARY"
 
@@ -24,15 +23,6 @@ ENV_BINARY = "EMCON_SITL_BINARY"
 SERIAL_OFFSETS = {0: 0, 1: 2, 2: 3}
 #: UDP offset of the RC-in port we give each instance (``--rc-in-port``)
 RC_IN_OFFSET = 4
-
-
-def _die_with_parent() -> None:
-    """In the child before exec: SIGTERM when the simhost dies, however it dies (Linux
-    PR_SET_PDEATHSIG), so no ArduCopter outlives a killed mission."""
-    import ctypes
-
-    with contextlib.suppress(Exception):
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
 
 def terminate_as_interrupt() -> None:
@@ -124,62 +114,12 @@ class SitlSpec:
         ]  # SERIAL1 (tcp:2) and SERIAL2 (tcp:3) keep SITL's defaults
 
 
-class SitlProcess:
+class SitlProcess(ConsoleProcess):
     """A running ArduCopter SITL (see the module docstring)."""
 
     def __init__(self, spec: SitlSpec) -> None:
+        super().__init__(spec.workdir)
         self.spec = spec
-        self.proc: subprocess.Popen[bytes] | None = None
-        self._console: IO[bytes] | None = None
-
-    @property
-    def console_path(self) -> Path:
-        return self.spec.workdir / "console.log"
-
-    @property
-    def pid(self) -> int | None:
-        return None if self.proc is None else self.proc.pid
 
     def start(self) -> int:
-        self.spec.workdir.mkdir(parents=True, exist_ok=True)
-        self._console = self.console_path.open("wb")
-        cmd = self.spec.command()
-        self.proc = subprocess.Popen(
-            cmd,
-            cwd=self.spec.workdir,
-            stdout=self._console,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-            preexec_fn=_die_with_parent,  # before exec: only prctl
-        )
-        return self.proc.pid
-
-    def running(self) -> bool:
-        return self.proc is not None and self.proc.poll() is None
-
-    def returncode(self) -> int | None:
-        return None if self.proc is None else self.proc.poll()
-
-    def console_tail(self, lines: int = 12) -> str:
-        """The last lines of the console log (for an error message)."""
-        try:
-            text = self.console_path.read_text(errors="replace")
-        except OSError:
-            return ""
-        return "\n".join(text.splitlines()[-lines:])
-
-    def stop(self, timeout_s: float = 3.0) -> None:
-        """SIGTERM by pid, SIGKILL after ``timeout_s``; idempotent."""
-        p = self.proc
-        if p is not None and p.poll() is None:
-            with contextlib.suppress(ProcessLookupError):
-                p.send_signal(signal.SIGTERM)
-            try:
-                p.wait(timeout=timeout_s)
-            except subprocess.TimeoutExpired:
-                with contextlib.suppress(ProcessLookupError):
-                    p.kill()
-                p.wait(timeout=5.0)
-        if self._console is not None:
-            self._console.close()
-            self._console = None
+        return self.spawn(self.spec.command())
