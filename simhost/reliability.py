@@ -411,7 +411,9 @@ def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 "crashes": sum(r["crashes"] for r in rs),
                 "lost_reports": sum(max(0, r["lost_reports"]) for r in rs),
                 "bad_moves": sum(int(r["bad_moves"] or 0) for r in rs),
-                "final_error_m": max(r["final_error_m"] or math.inf for r in rs),
+                "final_error_m": max(
+                    math.inf if r["final_error_m"] is None else r["final_error_m"] for r in rs
+                ),
                 "undisturbed_error_m": max(r["undisturbed_error_m"] or 0 for r in rs),
                 "passed": all(r["passed"] for r in rs),
                 "happened": rs[0]["happened"],

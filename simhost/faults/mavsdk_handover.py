@@ -214,7 +214,8 @@ class MavsdkHandover(DroneRoundFault):
             e.get("sysid") == e["uav"] + 1 for e in evs
         )
         checks["MAVSDK telemetry agrees with the ground station's (local NED within 0.5 m)"] = (
-            ok and all((e.get("telemetry_vs_ekf_m") or math.inf) <= 0.5 for e in evs)
+            # 0.0 (the same message, read by both) is agreement, not a missing value
+            ok and all(_at_most(e.get("telemetry_vs_ekf_m"), 0.5) for e in evs)
         )
         checks["MAVSDK saw the companion's OFFBOARD"] = all(
             e.get("mode_seen") == "OFFBOARD" for e in evs
@@ -258,3 +259,8 @@ class MavsdkHandover(DroneRoundFault):
             for e in evs
         )
         return Evidence(happened, len(evs), sum(e.get("moved_m", math.inf) > jump for e in evs))
+
+
+def _at_most(value: float | None, bound: float) -> bool:
+    """``value`` is known and at most ``bound`` (None: not measured, which fails)."""
+    return value is not None and value <= bound

@@ -52,3 +52,25 @@ def test_mavsdk_handover_parses_and_needs_px4() -> None:
     assert (f.uav, f.round) == (4, 2)
     with pytest.raises(FaultSpecError):
         parse_options({"mavsdk_handover": ["4@2:x"]})
+
+
+@pytest.mark.parametrize(
+    ("vs_ekf_m", "agrees"), [(0.0, True), (0.3, True), (0.7, False), (None, False)]
+)
+def test_mavsdk_telemetry_check_takes_exact_agreement_as_agreement(
+    vs_ekf_m: float | None, agrees: bool
+) -> None:
+    # 0.0 (MAVSDK and the ground station read the same LOCAL_POSITION_NED) once failed the row:
+    # the check read it as "not measured"
+    from simhost.evidence import Case, CaseRun
+    from simhost.faults.mavsdk_handover import MavsdkHandover
+
+    ev = {"fault": "mavsdk_handover", "uav": 4, "round": 2, "sysid": 5, "moved_m": 0.3}
+    ev["telemetry_vs_ekf_m"] = vs_ekf_m
+    rep = {"config": {"vehicles": "px4-sitl"}, "rounds": [], "faults": {"events": [ev]}}
+    run = CaseRun(Case("c", (), ("mavsdk_handover",)), None, 0, "", "", rep)  # type: ignore[arg-type]
+    checks: dict[str, bool] = {}
+    MavsdkHandover.evaluate("mavsdk_handover", run, checks)
+    (key,) = [k for k in checks if k.startswith("MAVSDK telemetry agrees")]
+    assert checks[key] is agrees
+    assert checks["MAVSDK discovered the vehicle (its MAV_SYS_ID)"]
