@@ -28,7 +28,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from proc_tree import descendants, sample
+from proc_tree import GroupSampler
 
 ROOT = Path(__file__).resolve().parents[1]
 GROUPS = ("px4", "companion", "simhost")
@@ -149,52 +149,18 @@ def main(argv: list[str] | None = None) -> int:
     print("command:", " ".join(cmd[2:]))
     t0 = time.monotonic()
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, text=True)
-    prev: dict[int, float] = {}
-    cpu_pct: dict[str, list[float]] = {g: [] for g in GROUPS}
-    rss_peak = dict.fromkeys(GROUPS, 0)
-    rss_one = dict.fromkeys(GROUPS, 0)
-    counts = dict.fromkeys(GROUPS, 0)
-    last = time.monotonic()
+    sampler = GroupSampler(proc.pid, GROUPS, _group)
     while proc.poll() is None:
         time.sleep(a.period_s)
-        now = time.monotonic()
-        dt, last = now - last, now
-        tot = dict.fromkeys(GROUPS, 0.0)
-        rss = dict.fromkeys(GROUPS, 0)
-        n = dict.fromkeys(GROUPS, 0)
-        for pid in [proc.pid, *descendants(proc.pid)]:
-            s = sample(pid, _group)
-            if s is None:
-                continue
-            cpu, r, group = s
-            group = "simhost" if pid == proc.pid else group
-            if group == "other":
-                continue
-            if pid in prev:
-                tot[group] += (cpu - prev[pid]) / dt * 100.0
-            prev[pid] = cpu
-            rss[group] += r
-            rss_one[group] = max(rss_one[group], r)
-            n[group] += 1
-        if n["px4"] == 0 and not cpu_pct["px4"]:
-            continue  # before the fleet started
-        for g in GROUPS:
-            cpu_pct[g].append(tot[g])
-            rss_peak[g] = max(rss_peak[g], rss[g])
-            counts[g] = max(counts[g], n[g])
+        sampler.sample(time.monotonic(), wait_for="px4")
     stdout = proc.stdout.read() if proc.stdout else ""
     wall = time.monotonic() - t0
     print(f"mission exit code {proc.returncode}, wall {wall:.1f} s, out {out}")
     tail = stdout.strip().splitlines()[-3:] if stdout.strip() else ["(no output)"]
     for line in tail:
         print("mission:", line)
-    for g in GROUPS:
-        vals = [v for v in cpu_pct[g] if v > 0] or [0.0]
-        print(
-            f"{g:10s} x{counts.get(g, 1):<3d} CPU mean {sum(vals) / len(vals):6.1f} % peak "
-            f"{max(vals):6.1f} % of one core; RSS peak {rss_peak[g] / 2**20:7.1f} MiB in all, "
-            f"{rss_one[g] / 2**20:6.1f} MiB the largest one"
-        )
+    for line in sampler.lines():
+        print(line)
     _report(out)
     print("uptime after:", _uptime())
     left = subprocess.run(["pgrep", "-x", "px4"], capture_output=True, text=True).stdout.split()

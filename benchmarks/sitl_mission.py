@@ -22,7 +22,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from proc_tree import descendants, sample
+from proc_tree import GroupSampler
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -60,51 +60,16 @@ def main(argv: list[str] | None = None) -> int:
     print("command:", " ".join(cmd[2:]))
     t0 = time.monotonic()
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, text=True)
-    prev: dict[int, float] = {}
-    cpu_pct: dict[str, list[float]] = {"arducopter": [], "companion": [], "simhost": []}
-    rss_peak: dict[str, int] = {"arducopter": 0, "companion": 0, "simhost": 0}
-    rss_one: dict[str, int] = {"arducopter": 0, "companion": 0, "simhost": 0}
-    counts: dict[str, int] = {"arducopter": 0, "companion": 0}
-    last = time.monotonic()
+    sampler = GroupSampler(proc.pid, ("arducopter", "companion", "simhost"), _group)
     while proc.poll() is None:
         time.sleep(a.period_s)
-        now = time.monotonic()
-        dt = now - last
-        last = now
-        tot = {"arducopter": 0.0, "companion": 0.0, "simhost": 0.0}
-        rss = {"arducopter": 0, "companion": 0, "simhost": 0}
-        n = {"arducopter": 0, "companion": 0}
-        for pid in [proc.pid, *descendants(proc.pid)]:
-            s = sample(pid, _group)
-            if s is None:
-                continue
-            cpu, r, group = s
-            group = "simhost" if pid == proc.pid else group
-            if group == "other":
-                continue
-            if pid in prev:
-                tot[group] += (cpu - prev[pid]) / dt * 100.0
-            prev[pid] = cpu
-            rss[group] += r
-            rss_one[group] = max(rss_one[group], r)
-            if group in n:
-                n[group] += 1
-        for g in tot:
-            cpu_pct[g].append(tot[g])
-            rss_peak[g] = max(rss_peak[g], rss[g])
-        for g in n:
-            counts[g] = max(counts[g], n[g])
+        sampler.sample(time.monotonic())
     stdout = proc.stdout.read() if proc.stdout else ""
     wall = time.monotonic() - t0
     print(f"mission exit code {proc.returncode}, wall {wall:.1f} s, out {out}")
     print("mission:", stdout.strip().splitlines()[-1] if stdout.strip() else "(no output)")
-    for g in ("arducopter", "companion", "simhost"):
-        vals = [v for v in cpu_pct[g] if v > 0] or [0.0]
-        print(
-            f"{g:10s} x{counts.get(g, 1):<3d} CPU mean {sum(vals) / len(vals):6.1f} % peak "
-            f"{max(vals):6.1f} % of one core; RSS peak {rss_peak[g] / 2**20:7.1f} MiB in all, "
-            f"{rss_one[g] / 2**20:6.1f} MiB the largest one"
-        )
+    for line in sampler.lines():
+        print(line)
     print("load average after:", " ".join(f"{x:.2f}" for x in os.getloadavg()))
     return proc.returncode
 
