@@ -45,6 +45,11 @@ from simhost.px4sitl.tap import OnboardTap
 from simhost.px4sitl.vehicle import Px4Vehicle
 
 TAKEOFF_TIMEOUT_S = 90.0  # wall seconds from the takeoff command to the hover at the altitude
+#: "climbing" after the takeoff command: this far above home (the EKF altitude of a PX4 on the
+#: ground wanders -0.3..+1.0 m about home, measured: a 0.5 m threshold once passed on the ground)
+TAKEOFF_CLIMB_M = 2.0
+#: how long the climb may take to start (PX4 climbs at MPC_TKO_SPEED 1.5 m/s once spooled up)
+TAKEOFF_START_S = 20.0
 MAV_CMD_NAV_TAKEOFF = 22
 MAV_CMD_DO_REPOSITION = 192
 #: the EKF's global position this close to the formation start before OFFBOARD
@@ -309,12 +314,20 @@ class Px4Fleet:
             amsl = home_amsl + altitude_m
             self._command(k, "takeoff", lambda a=amsl: self._takeoff(k, a), deadline)
 
-            def climbing() -> bool:  # above 0.5 m, or disarmed by itself
-                return not armed() or v.altitude_m > 0.5
+            def climbing() -> bool:  # above TAKEOFF_CLIMB_M, or disarmed by itself
+                return not armed() or v.altitude_m > TAKEOFF_CLIMB_M
 
-            v.wait(climbing, max(1.0, min(20.0, deadline - time.monotonic())))
-            if armed() and v.altitude_m > 0.5:
+            v.wait(climbing, max(1.0, min(TAKEOFF_START_S, deadline - time.monotonic())))
+            if armed() and v.altitude_m > TAKEOFF_CLIMB_M:
                 break
+            if armed():
+                # armed, in AUTO.TAKEOFF, "Takeoff detected", and still on the ground after 20 s
+                # (once in a suite run: 130 s at 0.3 m about home, the other five climbed): disarm
+                # it (forced: its land detector thinks it flies) and take off again
+                t["takeoff_stuck"] = t.get("takeoff_stuck", 0) + 1
+                with contextlib.suppress(TimeoutError):
+                    link.disarm(timeout_s=2.0, force=True)
+                v.wait(lambda: not armed(), 5.0)
             # no attempt limit: under load PX4's health checks refuse arming for longer
             # ("Arming denied: Resolve system health failures first", measured at load 6-13:
             # 5 attempts were not enough); the boot deadline bounds the retries
