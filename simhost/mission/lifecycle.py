@@ -30,7 +30,7 @@ import numpy as np
 
 from companion.explore import get_explore_mode
 from simhost import plots, report
-from simhost.conductor import Conductor, RoundResult, round_plans
+from simhost.conductor import Conductor, ConductorError, RoundResult, round_plans
 from simhost.events import EventLog
 from simhost.faults import FAULTS, FaultContext, FaultSet
 from simhost.mission.config import MissionConfig, MissionError
@@ -402,7 +402,7 @@ class Mission:
                 f"companions {missing} not alive after {timeout_s} s (exited children: "
                 f"{len(self.companions.exited())}; see {self.out}/companion-K.log)"
             )
-        not_ready = conductor.wait_companions_ready(range(n), timeout_s)
+        not_ready = self._wait_companions_ready_reengaging(range(n), timeout_s)
         if not_ready:
             raise MissionError(f"companions not ready (uav: last state): {not_ready}")
         unmatched = self.sensor.wait_subscribers(cfg.formation.non_reference_ids, timeout_s)
@@ -410,6 +410,36 @@ class Mission:
             raise MissionError(f"no bearings subscriber for {unmatched} / round subscriber")
         self.timings["wait_companions_s"] = time.monotonic() - t
         self.say(f"{n} companions alive")
+
+    def _wait_companions_ready_reengaging(self, ids: range, timeout_s: float) -> dict[int, str]:
+        """Wait for the companions to be ready; meanwhile, a vehicle that left its offboard mode
+        after the preparation engaged it (PX4's offboard-loss failsafe: a companion starved of
+        the CPU for 2.6 s at load 18 lost OFFBOARD to Hold before the first round, measured) is
+        asked for it again, as a ground station would, once a second (event
+        ``offboard_reengaged``). Returns ``{uav: last state}`` of those not ready."""
+        conductor = self.conductor
+        assert conductor is not None
+        personality = self.fleet.personality
+        deadline = time.monotonic() + timeout_s
+        while True:
+            left = deadline - time.monotonic()
+            pending = conductor.wait_companions_ready(ids, max(0.0, min(1.0, left)))
+            if not pending or left <= 1.0:
+                return pending
+            for k, state in pending.items():
+                try:
+                    mode = conductor.gcs_link(k).state.mode
+                except (ConductorError, AttributeError):
+                    continue  # no ground-station link or no heartbeat yet
+                if state != "waiting_guided" or mode in (None, personality.offboard_mode):
+                    continue
+                try:
+                    result: object = personality.command_mode(
+                        conductor.gcs_link(k), personality.offboard_mode
+                    )
+                except TimeoutError as exc:
+                    result = f"no answer ({exc})"
+                self.events.log("offboard_reengaged", uav=k, mode_before=mode, result=result)
 
     # ---- rounds ----------------------------------------------------------------------------
 

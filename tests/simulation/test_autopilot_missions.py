@@ -114,6 +114,28 @@ def test_rtl_stops_the_companion_and_it_says_so(name: str, tmp_path: Path) -> No
     assert '"event": "vehicle_failsafe"' in log or '"event":"vehicle_failsafe"' in log
 
 
+def test_a_vehicle_that_loses_offboard_before_the_first_round_is_engaged_again(
+    tmp_path: Path,
+) -> None:
+    # FY01 leaves OFFBOARD for Hold right after the ground station engaged it: its companion
+    # waits (waiting_guided), and the mission asks for OFFBOARD again instead of timing out
+    cmd = [
+        sys.executable, "-m", "tests.support.offboard_lost_at_start", "mission", "--quiet",
+        "--out", str(tmp_path), "--base-port", str(free_base_port(10)),
+        "--zenoh-listen", f"tcp/127.0.0.1:{free_port()}", "--seed", "3", "--rounds", "4",
+        "--autopilot", "px4",
+    ]  # fmt: skip
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120.0)
+    assert proc.returncode == 0, f"{proc.stdout}\n{proc.stderr[-3000:]}"
+    events = [json.loads(line) for line in (tmp_path / "events.jsonl").read_text().splitlines()]
+    again = [e for e in events if e["event"] == "offboard_reengaged"]
+    assert again and {e["uav"] for e in again} == {1}, again
+    assert again[-1]["mode_before"] == "AUTO.LOITER" and again[-1]["result"] == 0
+    rep = json.loads((tmp_path / "report.json").read_text())
+    assert rep["complete"] is True and len(rep["rounds"]) == 4
+    assert all(r["max_live_vs_planned_m"] <= FLOAT32_M for r in rep["rounds"])
+
+
 def test_px4_mission_equals_its_plan(tmp_path: Path) -> None:
     proc = _mission(tmp_path, "--autopilot", "px4")
     assert proc.returncode == 0, f"{proc.stdout}\n{proc.stderr[-3000:]}"
