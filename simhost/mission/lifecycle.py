@@ -428,15 +428,14 @@ class Mission:
                 return pending
             for k, state in pending.items():
                 try:
-                    mode = conductor.gcs_link(k).state.mode
+                    link = conductor.gcs_link(k)
+                    mode = link.state.mode
                 except (ConductorError, AttributeError):
                     continue  # no ground-station link or no heartbeat yet
                 if state != "waiting_guided" or mode in (None, personality.offboard_mode):
                     continue
                 try:
-                    result: object = personality.command_mode(
-                        conductor.gcs_link(k), personality.offboard_mode
-                    )
+                    result: object = personality.command_mode(link, personality.offboard_mode)
                 except TimeoutError as exc:
                     result = f"no answer ({exc})"
                 self.events.log("offboard_reengaged", uav=k, mode_before=mode, result=result)
